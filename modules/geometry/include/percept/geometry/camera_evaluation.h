@@ -1,0 +1,67 @@
+// Evaluates estimated cameras against ground truth: a robust similarity
+// alignment of the camera centres (Umeyama inside RANSAC), then per image the
+// camera-centre error (ground-truth units) and rotation error (degrees).
+// Ground truth readers: Strecha .camera files, Middlebury *_par.txt, and any
+// COLMAP model (via Reconstruction).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "percept/core/pose.h"
+#include "percept/core/reconstruction.h"
+#include "percept/core/status.h"
+
+namespace percept::geometry {
+
+struct NamedPose {
+  std::string name;       // image file name, e.g. "0000.jpg"
+  Rigid3 cam_from_world;  // world -> camera
+};
+
+// A folder of Strecha "NAME.camera" files (K; distortion; R camera-to-world;
+// centre; size). Names are the file names without ".camera". Intrinsics are
+// ignored for the pose.
+StatusOr<std::vector<NamedPose>> ReadStrechaCameras(const std::string& dir);
+// Middlebury "*_par.txt": a count, then "name k11..k33 r11..r33 t1 t2 t3" with
+// R, t world-to-camera.
+StatusOr<std::vector<NamedPose>> ReadMiddleburyPar(const std::string& path);
+std::vector<NamedPose> PosesFromReconstruction(const Reconstruction& rec);
+
+struct CameraEvaluationOptions {
+  // Inlier threshold on the aligned centre error, in ground-truth units;
+  // 0 = automatic (5% of the median distance of the GT centres to their centroid).
+  double max_center_error = 0.0;
+  uint64_t seed = 0;
+};
+
+struct ImageEvaluation {
+  std::string name;
+  double center_error = 0.0;
+  double rotation_error_deg = 0.0;
+  bool inlier = false;
+};
+
+struct ErrorStats {
+  double median = 0.0, mean = 0.0, max = 0.0;
+};
+
+struct CameraEvaluation {
+  size_t num_ground_truth = 0;
+  size_t num_estimated = 0;
+  size_t num_matched = 0;  // names present in both
+  size_t num_inliers = 0;
+  double threshold = 0.0;  // the inlier threshold used
+  Sim3 gt_from_estimated;
+  ErrorStats center_error;    // over all matched images
+  ErrorStats rotation_error;  // degrees, over all matched images
+  std::vector<ImageEvaluation> images;
+  std::vector<std::string> missing;  // in ground truth, not estimated
+};
+
+// Needs at least 3 matched names.
+StatusOr<CameraEvaluation> EvaluateCameras(const std::vector<NamedPose>& estimated,
+                                           const std::vector<NamedPose>& ground_truth,
+                                           const CameraEvaluationOptions& options);
+
+}  // namespace percept::geometry

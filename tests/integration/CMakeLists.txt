@@ -1,0 +1,5 @@
+file(GLOB INTEGRATION_TEST_SOURCES CONFIGURE_DEPENDS *_test.cc)
+percept_test(integration_tests integration
+  SOURCES ${INTEGRATION_TEST_SOURCES}
+  LIBS percept_core nlohmann_json::nlohmann_json)
+add_dependencies(integration_tests percept)
