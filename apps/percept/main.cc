@@ -1,1 +1,229 @@
-int main() { return 0; }
+// percept: the command line. Subcommands are thin wrappers over pipelines.
+// Exit codes: 0 success, 1 runtime failure, 2 usage or config error,
+// 130 interrupted (SIGINT).
+#include <signal.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <spdlog/spdlog.h>
+
+#include "percept/core/logging.h"
+#include "percept/core/strings.h"
+#include "percept/pipeline/config.h"
+#include "percept/pipeline/runner.h"
+#include "percept/stages/core.h"
+
+namespace {
+
+using percept::pipeline::ConfigOverrides;
+using percept::pipeline::LoadResult;
+using percept::pipeline::StageRegistry;
+
+constexpr int kUsageError = 2;
+
+void OnSigint(int) {
+  static volatile sig_atomic_t count = 0;
+  if (++count > 1) _exit(130);
+  percept::pipeline::RequestCancel();
+  const char msg[] =
+      "\npercept: interrupted; stopping at the next safe point (press Ctrl-C again to abort)\n";
+  ssize_t ignored = write(STDERR_FILENO, msg, sizeof(msg) - 1);
+  (void)ignored;
+}
+
+void InstallSigint() {
+  struct sigaction sa;
+  std::memset(&sa, 0, sizeof(sa));
+  sa.sa_handler = OnSigint;
+  sigemptyset(&sa.sa_mask);
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+}
+
+int PrintErrors(const LoadResult& result) {
+  for (const auto& e : result.errors) std::cerr << e.ToString() << "\n";
+  std::cerr << "percept: " << result.errors.size() << " error"
+            << (result.errors.size() == 1 ? "" : "s") << " in the config; nothing was run\n";
+  return kUsageError;
+}
+
+std::string Fixed(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
+  return buf;
+}
+
+std::string MetricsLine(const nlohmann::json& metrics) {
+  std::vector<std::string> parts;
+  for (auto it = metrics.begin(); it != metrics.end() && parts.size() < 6; ++it) {
+    if (it->is_number_integer()) {
+      parts.push_back(it.key() + "=" + std::to_string(it->get<int64_t>()));
+    } else if (it->is_number_float()) {
+      char buf[64];
+      std::snprintf(buf, sizeof(buf), "%.4g", it->get<double>());
+      parts.push_back(it.key() + "=" + buf);
+    } else if (it->is_object() && it->contains("median") && (*it)["median"].is_number()) {
+      char buf[64];
+      std::snprintf(buf, sizeof(buf), "%.4g", (*it)["median"].get<double>());
+      parts.push_back(it.key() + ".median=" + buf);
+    }
+  }
+  return percept::Join(parts, " ");
+}
+
+void PrintSummary(const percept::pipeline::RunReport& report) {
+  int ran = 0, cached = 0;
+  for (const auto& s : report.stages) {
+    ran += s.status == "ran";
+    cached += s.status == "cached";
+  }
+  std::cout << "\npercept: " << report.stages.size() << " stage"
+            << (report.stages.size() == 1 ? "" : "s") << " in " << Fixed(report.wall_s, 1)
+            << " s (" << ran << " ran, " << cached << " cached)\n";
+  for (const auto& s : report.stages) {
+    std::string name = s.id;
+    name.resize(std::max<size_t>(name.size(), 18), ' ');
+    std::string status = s.status;
+    status.resize(std::max<size_t>(status.size(), 9), ' ');
+    std::cout << "  " << name << status;
+    if (s.status == "ran") {
+      std::cout << Fixed(s.wall_s, 2) << " s, peak " << Fixed(s.peak_rss_mb, 0) << " MB  ";
+    }
+    std::cout << MetricsLine(s.metrics) << "\n";
+  }
+  namespace fs = std::filesystem;
+  const std::string& ws = report.workspace;
+  std::cout << "outputs in " << ws << "\n";
+  std::cout << "  report   " << ws << "/report.json\n";
+  if (fs::exists(ws + "/sparse/0")) std::cout << "  model    " << ws << "/sparse/0\n";
+  if (fs::exists(ws + "/points.ply")) std::cout << "  points   " << ws << "/points.ply\n";
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"percept: structure from motion, point clouds, maps and recognition, "
+               "driven by one YAML pipeline"};
+  app.require_subcommand(1);
+  std::string log_level = "info";
+  app.add_option("--log-level", log_level, "trace, debug, info, warn, error or off")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error", "off"}));
+
+  std::string config_path, workspace, from, only;
+  std::vector<std::string> sets;
+  int threads = -1;
+  bool force = false;
+  auto* run = app.add_subcommand("run", "run a pipeline config");
+  run->add_option("config", config_path, "the YAML pipeline")->required();
+  run->add_option("--workspace", workspace, "workspace folder (overrides the config's)");
+  run->add_option("--set", sets, "override a parameter: STAGE.KEY=VALUE (repeatable)");
+  run->add_option("--threads", threads, "worker threads; 0 = all cores")->check(CLI::NonNegativeNumber);
+  run->add_flag("--force", force, "rerun every stage, ignoring the cache");
+  run->add_option("--from", from, "rerun this entry and every later one");
+  run->add_option("--only", only, "run only this entry (its inputs must exist)");
+  run->get_option("--from")->excludes(run->get_option("--only"));
+
+  auto* validate = app.add_subcommand("validate", "check a config without running it");
+  validate->add_option("config", config_path, "the YAML pipeline")->required();
+  validate->add_option("--set", sets, "override a parameter: STAGE.KEY=VALUE (repeatable)");
+  validate->add_option("--workspace", workspace, "workspace folder");
+
+  std::string stage_name;
+  bool markdown = false;
+  auto* stages = app.add_subcommand("stages", "list the stages, or describe one");
+  stages->add_option("name", stage_name, "a stage type");
+  stages->add_flag("--markdown", markdown, "print the reference of every stage as Markdown");
+
+  app.add_subcommand("version", "print the version");
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);
+    return code == 0 ? 0 : kUsageError;
+  }
+  percept::InitLogging(log_level);
+
+  StageRegistry registry;
+  percept::Status reg = percept::stages::RegisterCoreStages(registry);
+  if (!reg.ok()) {
+    std::cerr << "percept: internal error: " << reg.message() << "\n";
+    return 1;
+  }
+
+  try {
+    if (app.got_subcommand("version")) {
+      std::cout << "percept " << PERCEPT_VERSION << "\n";
+      return 0;
+    }
+    if (app.got_subcommand("stages")) {
+      if (markdown) {
+        std::cout << percept::pipeline::StagesMarkdown(registry);
+        return 0;
+      }
+      if (!stage_name.empty()) {
+        const auto* def = registry.Find(stage_name);
+        if (def == nullptr) {
+          std::string msg = "percept: unknown stage '" + stage_name + "'";
+          const std::string near = percept::ClosestMatch(stage_name, registry.Types());
+          if (!near.empty()) msg += "; did you mean '" + near + "'?";
+          std::cerr << msg << "\n";
+          return kUsageError;
+        }
+        std::cout << percept::pipeline::StageHelp(*def);
+        return 0;
+      }
+      for (const auto& [type, def] : registry.defs()) {
+        std::string name = type;
+        name.resize(std::max<size_t>(name.size(), 16), ' ');
+        std::cout << name << " " << def.summary << "\n";
+      }
+      return 0;
+    }
+
+    ConfigOverrides overrides;
+    overrides.sets = sets;
+    if (!workspace.empty()) overrides.workspace = workspace;
+    if (threads >= 0) overrides.threads = threads;
+    const LoadResult loaded = percept::pipeline::LoadConfig(config_path, registry, overrides);
+    if (!loaded.ok()) return PrintErrors(loaded);
+    const auto& config = *loaded.config;
+
+    if (app.got_subcommand("validate")) {
+      std::vector<std::string> ids;
+      for (const auto& e : config.stages) ids.push_back(e.id);
+      std::cout << config_path << ": OK (" << config.stages.size() << " stages: "
+                << percept::Join(ids, ", ") << "; workspace " << config.workspace << ")\n";
+      return 0;
+    }
+
+    InstallSigint();
+    percept::pipeline::RunOptions options;
+    options.force = force;
+    options.from = from;
+    options.only = only;
+    const auto report = percept::pipeline::RunPipeline(config, registry, options);
+    if (!report.stages.empty()) PrintSummary(report);
+    if (!report.status.ok()) {
+      std::cerr << "percept: " << (report.status.code() == percept::StatusCode::kCancelled
+                                       ? "interrupted: "
+                                       : "error: ")
+                << report.status.message() << "\n";
+      if (report.status.code() == percept::StatusCode::kCancelled) {
+        std::cerr << "percept: nothing partial was kept; run the same command again to resume\n";
+      }
+      return percept::ExitCodeFor(report.status);
+    }
+    return 0;
+  } catch (const std::exception& e) {
+    std::cerr << "percept: internal error: " << e.what() << "\n";
+    return 1;
+  }
+}

@@ -1,0 +1,12 @@
+# The default pipeline, on the embedded half-resolution Herz-Jesu-P8 images.
+# Run it with scripts/demo, or: build/apps/percept/percept run configs/default.yaml
+# For now it imports the images; feature extraction, matching, SfM and the
+# evaluation against datasets/herz-jesus-p8/gt join as those stages land.
+version: 1
+workspace: ../runs/default
+threads: 0
+seed: 0
+stages:
+  - import_images:
+      path: ../datasets/herz-jesus-p8/images
+      camera: {model: PINHOLE, params: [1379.74, 1382.08, 760.345, 503.405], single: true}
