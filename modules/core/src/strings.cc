@@ -2,14 +2,17 @@
 
 #include <algorithm>
 #include <cctype>
+#include <charconv>
 #include <cstdio>
 
 namespace percept {
 
 std::string FormatDouble17(double v) {
+  // std::to_chars (Ryu printf) gives exactly printf's "%.17g", several times
+  // faster than glibc's printf, which matters for large COLMAP text models.
   char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.17g", v);
-  return buf;
+  const auto res = std::to_chars(buf, buf + sizeof(buf), v, std::chars_format::general, 17);
+  return std::string(buf, res.ptr);
 }
 
 size_t EditDistance(std::string_view a, std::string_view b) {
