@@ -86,5 +86,45 @@ TEST(ColmapModelPipeline, ImportExportEvaluate) {
   EXPECT_GT(ev["center_error"]["median"].get<double>(), 0.0);
 }
 
+// evaluate with a COLMAP model as ground truth: the model against its own
+// text copy must align exactly (zero error up to rounding).
+TEST(ColmapModelPipeline, EvaluateAgainstAColmapModel) {
+  if (!fs::exists(kModel + "/txt/images.txt")) GTEST_SKIP() << "shared dataset absent: " << kModel;
+  const std::string dir = (fs::path(::testing::TempDir()) / "colmap_eval").lexically_normal().string();
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir + "/eval.yaml") << "version: 1\nworkspace: ws\nstages:\n"
+                                    << "  - import_model: {path: " << kModel << "/bin}\n"
+                                    << "  - evaluate: {ground_truth: " << kModel << "/txt}\n";
+  auto r = RunPercept({"run", dir + "/eval.yaml"});
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream in(dir + "/ws/report.json");
+  const json ev = json::parse(in)["stages"][1]["metrics"];
+  EXPECT_EQ(ev["format"], "colmap");
+  EXPECT_EQ(ev["matched_images"], 8);
+  EXPECT_LT(ev["center_error"]["max"].get<double>(), 1e-9);
+  EXPECT_LT(ev["rotation_error_deg"]["max"].get<double>(), 1e-6);
+  EXPECT_NEAR(ev["scale"].get<double>(), 1.0, 1e-9);
+}
+
+// A corrupt model is a runtime failure naming the file and byte offset, and
+// leaves nothing registered.
+TEST(ColmapModelPipeline, CorruptModelIsAClearRuntimeFailure) {
+  if (!fs::exists(kModel + "/bin/images.bin")) GTEST_SKIP() << "shared dataset absent: " << kModel;
+  const std::string dir = (fs::path(::testing::TempDir()) / "colmap_corrupt").lexically_normal().string();
+  fs::remove_all(dir);
+  fs::create_directories(dir + "/model");
+  for (const char* f : {"cameras.bin", "images.bin", "points3D.bin"}) {
+    fs::copy_file(kModel + "/bin/" + f, dir + "/model/" + f);
+  }
+  fs::resize_file(dir + "/model/images.bin", 1000);
+  std::ofstream(dir + "/c.yaml") << "version: 1\nworkspace: ws\nstages:\n  - import_model: {path: model}\n";
+  auto r = RunPercept({"run", dir + "/c.yaml"});
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find(dir + "/model/images.bin"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("file has 1000 bytes"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir + "/ws/import_model"));
+}
+
 }  // namespace
 }  // namespace percept

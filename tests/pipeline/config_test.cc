@@ -104,6 +104,23 @@ TEST_F(ConfigTest, InvalidYamlHasPosition) {
   EXPECT_NE(r.errors[0].message.find("invalid YAML"), std::string::npos);
 }
 
+TEST_F(ConfigTest, EmptyAndNonMapConfigs) {
+  for (const char* text : {"", "# only a comment\n", "- a\n- b\n", "just a string"}) {
+    LoadResult r = Load(text);
+    ASSERT_EQ(r.errors.size(), 1u) << text;
+    EXPECT_EQ(r.errors[0].ToString(),
+              "configs/x.yaml:1:1: expected a map with keys version, workspace, threads, seed and stages")
+        << text;
+  }
+  LoadResult no_stages = Load("version: 1\n");
+  ASSERT_EQ(no_stages.errors.size(), 1u);
+  EXPECT_EQ(no_stages.errors[0].message, "missing the key 'stages' (a list of stages)");
+  LoadResult bad_entry = Load("version: 1\nstages:\n  - {emit: {}, upper: {}}\n  - emit: [1, 2]\n");
+  ASSERT_EQ(bad_entry.errors.size(), 2u);
+  EXPECT_EQ(bad_entry.errors[0].ToString(), "configs/x.yaml:3:5: each stage must be a one-key map 'TYPE: {parameters}'");
+  EXPECT_EQ(bad_entry.errors[1].ToString(), "configs/x.yaml:4:11: the parameters of stage 'emit' must be a map");
+}
+
 TEST_F(ConfigTest, DuplicateKeyIsAnError) {
   LoadResult r = Load("version: 1\nstages:\n  - emit:\n      text: a\n      text: b\n");
   ASSERT_EQ(r.errors.size(), 1u);
