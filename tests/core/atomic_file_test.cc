@@ -2,6 +2,7 @@
 // failures that name the path, ReadFile and MakeDirs.
 #include "percept/core/atomic_file.h"
 
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -9,8 +10,6 @@
 #include <iterator>
 #include <set>
 #include <string>
-
-#include <gtest/gtest.h>
 
 namespace percept {
 namespace {
@@ -21,9 +20,9 @@ class TempDir {
  public:
   TempDir() {
     static int counter = 0;
-    path_ = fs::temp_directory_path() / ("percept_atomic_file_test_" +
-                                         std::to_string(::getpid()) + "_" +
-                                         std::to_string(counter++));
+    path_ = fs::temp_directory_path() /
+            ("percept_atomic_file_test_" + std::to_string(::getpid()) + "_" +
+             std::to_string(counter++));
     fs::remove_all(path_);
     fs::create_directories(path_);
   }
@@ -31,7 +30,9 @@ class TempDir {
     std::error_code ec;
     fs::remove_all(path_, ec);
   }
-  std::string Sub(const std::string& rel) const { return (path_ / rel).string(); }
+  std::string Sub(const std::string& rel) const {
+    return (path_ / rel).string();
+  }
 
  private:
   fs::path path_;
@@ -40,7 +41,8 @@ class TempDir {
 // Reads a file with the standard library, independently of ReadFile.
 std::string Slurp(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  return std::string(std::istreambuf_iterator<char>(in),
+                     std::istreambuf_iterator<char>());
 }
 
 void Spit(const std::string& path, const std::string& bytes) {
@@ -52,7 +54,8 @@ void Spit(const std::string& path, const std::string& bytes) {
 // The names of the entries of a folder.
 std::set<std::string> Entries(const std::string& dir) {
   std::set<std::string> names;
-  for (const auto& e : fs::directory_iterator(dir)) names.insert(e.path().filename().string());
+  for (const auto& e : fs::directory_iterator(dir))
+    names.insert(e.path().filename().string());
   return names;
 }
 
@@ -250,7 +253,8 @@ TEST(ReadFileTest, MissingFileIsNotFoundNamingThePath) {
   StatusOr<std::string> read = ReadFile(path);
   ASSERT_FALSE(read.ok());
   EXPECT_EQ(read.status().code(), StatusCode::kNotFound);
-  EXPECT_TRUE(Contains(read.status().message(), path)) << read.status().message();
+  EXPECT_TRUE(Contains(read.status().message(), path))
+      << read.status().message();
 }
 
 TEST(ReadFileTest, FolderIsAnErrorNamingThePath) {
@@ -260,7 +264,8 @@ TEST(ReadFileTest, FolderIsAnErrorNamingThePath) {
   StatusOr<std::string> read = ReadFile(path);
   ASSERT_FALSE(read.ok());
   EXPECT_NE(read.status().code(), StatusCode::kOk);
-  EXPECT_TRUE(Contains(read.status().message(), path)) << read.status().message();
+  EXPECT_TRUE(Contains(read.status().message(), path))
+      << read.status().message();
 }
 
 TEST(MakeDirsTest, CreatesNestedFolders) {

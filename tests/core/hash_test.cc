@@ -2,6 +2,7 @@
 // vectors, streaming equivalence, and file / folder hashes.
 #include "percept/core/hash.h"
 
+#include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -9,8 +10,6 @@
 #include <random>
 #include <string>
 #include <vector>
-
-#include <gtest/gtest.h>
 
 namespace percept {
 namespace {
@@ -27,7 +26,8 @@ constexpr char k448BitMessage[] =
 constexpr char k448BitDigest[] =
     "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1";
 constexpr char k896BitMessage[] =
-    "abcdefghbcdefghicdefghijdefghijkefghijklfghijklmghijklmnhijklmnoijklmnopjklmnopqklmnopqrlmnopqr"
+    "abcdefghbcdefghicdefghijdefghijkefghijklfghijklmghijklmnhijklmnoijklmnopjk"
+    "lmnopqklmnopqrlmnopqr"
     "smnopqrstnopqrstu";
 constexpr char k896BitDigest[] =
     "cf5b16a778af8380036ce59e7b0492370b249b11e8f07a51afac45037afee9d1";
@@ -40,7 +40,8 @@ class TempDir {
   TempDir() {
     static int counter = 0;
     path_ = fs::temp_directory_path() /
-            ("percept_hash_test_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+            ("percept_hash_test_" + std::to_string(::getpid()) + "_" +
+             std::to_string(counter++));
     fs::remove_all(path_);
     fs::create_directories(path_);
   }
@@ -49,7 +50,9 @@ class TempDir {
     fs::remove_all(path_, ec);
   }
   std::string path() const { return path_.string(); }
-  std::string Sub(const std::string& rel) const { return (path_ / rel).string(); }
+  std::string Sub(const std::string& rel) const {
+    return (path_ / rel).string();
+  }
 
  private:
   fs::path path_;
@@ -91,11 +94,13 @@ TEST(Sha256Test, OneMillionAOneShot) {
 }
 
 TEST(Sha256Test, OneMillionAInUnevenChunks) {
-  const std::vector<size_t> pattern = {1, 7, 63, 64, 65, 0, 127, 1000, 4097, 3, 55, 56};
+  const std::vector<size_t> pattern = {1,   7,    63,   64, 65, 0,
+                                       127, 1000, 4097, 3,  55, 56};
   Sha256 h;
   size_t fed = 0;
   for (size_t k = 0; fed < 1000000; ++k) {
-    const size_t n = std::min(pattern[k % pattern.size()], size_t{1000000} - fed);
+    const size_t n =
+        std::min(pattern[k % pattern.size()], size_t{1000000} - fed);
     const std::string chunk(n, 'a');
     h.Update(chunk.data(), chunk.size());
     fed += n;
@@ -125,7 +130,9 @@ TEST(Sha256Test, PaddingBoundaries) {
 TEST(Sha256Test, DigestIsLowercaseHex) {
   const std::string d = Sha256Hex("percept");
   ASSERT_EQ(d.size(), 64u);
-  for (char c : d) EXPECT_TRUE((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f')) << d;
+  for (char c : d) {
+    EXPECT_TRUE((c >= '0' && c <= '9') || (c >= 'a' && c <= 'f')) << d;
+  }
 }
 
 TEST(Sha256Test, StreamingInRandomChunksEqualsOneShot) {
@@ -145,7 +152,8 @@ TEST(Sha256Test, StreamingInRandomChunksEqualsOneShot) {
       h.Update(data.data() + off, n);
       off += n;
     }
-    EXPECT_EQ(h.HexDigest(), one_shot) << "trial " << trial << ", " << size << " bytes";
+    EXPECT_EQ(h.HexDigest(), one_shot)
+        << "trial " << trial << ", " << size << " bytes";
   }
 }
 
@@ -189,7 +197,8 @@ TEST(HashFileTest, MissingFileErrorNamesThePath) {
   const std::string missing = dir.Sub("does_not_exist.bin");
   StatusOr<std::string> h = HashFile(missing);
   ASSERT_FALSE(h.ok());
-  EXPECT_NE(h.status().message().find(missing), std::string::npos) << h.status().message();
+  EXPECT_NE(h.status().message().find(missing), std::string::npos)
+      << h.status().message();
 }
 
 TEST(HashPathTest, FileEqualsHashFile) {
@@ -203,16 +212,17 @@ TEST(HashPathTest, MissingPathErrorNamesThePath) {
   const std::string missing = dir.Sub("no/such/folder");
   StatusOr<std::string> h = HashPath(missing);
   ASSERT_FALSE(h.ok());
-  EXPECT_NE(h.status().message().find(missing), std::string::npos) << h.status().message();
+  EXPECT_NE(h.status().message().find(missing), std::string::npos)
+      << h.status().message();
 }
 
 // Writes the same tree into two folders in opposite orders.
 TEST(HashPathTest, FolderIndependentOfCreationOrder) {
   TempDir dir;
   const std::vector<std::pair<std::string, std::string>> files = {
-      {"a.txt", "alpha"},         {"b/c.bin", std::string("x\0y", 3)},
-      {"b/d/e.txt", "deep"},      {"z.txt", ""},
-      {"m/n.txt", "middle"},      {"b/a.txt", "alpha"},
+      {"a.txt", "alpha"},    {"b/c.bin", std::string("x\0y", 3)},
+      {"b/d/e.txt", "deep"}, {"z.txt", ""},
+      {"m/n.txt", "middle"}, {"b/a.txt", "alpha"},
   };
   for (size_t i = 0; i < files.size(); ++i) {
     WriteBytes(dir.Sub("one/" + files[i].first), files[i].second);

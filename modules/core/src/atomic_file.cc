@@ -30,7 +30,7 @@ AtomicFile::~AtomicFile() {
 
 Status AtomicFile::Open() {
   static std::atomic<unsigned> counter{0};
-  PERCEPT_RETURN_IF_ERROR(MakeDirs(ParentOf(path_)));
+  PERCEPT_RETURN_IF_ERROR(MakeDirs(ParentOf(path_)).WithContext(path_));
   std::ostringstream tmp;
   tmp << path_ << ".tmp." << ::getpid() << "." << counter++;
   temp_path_ = tmp.str();

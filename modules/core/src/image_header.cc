@@ -1,5 +1,6 @@
 #include "percept/core/image_header.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cstring>
 #include <fstream>
@@ -33,7 +34,9 @@ class Reader {
 StatusOr<ImageHeader> ParseJpeg(const Reader& r) {
   size_t off = 2;
   while (true) {
-    if (!r.Has(off, 4)) return r.Error(off, "file ends before the JPEG frame header (SOF)");
+    if (!r.Has(off, 4)) {
+      return r.Error(std::min(off, r.size()), "file ends before the JPEG frame header (SOF)");
+    }
     if (r.U8(off) != 0xFF) return r.Error(off, "expected a JPEG marker (0xFF)");
     uint8_t marker = r.U8(off + 1);
     while (marker == 0xFF && r.Has(off + 1, 2)) {  // fill bytes
@@ -46,6 +49,9 @@ StatusOr<ImageHeader> ParseJpeg(const Reader& r) {
     }
     if (marker == 0xD9 || marker == 0xDA) {
       return r.Error(off, "reached image data before the JPEG frame header (SOF)");
+    }
+    if (!r.Has(off, 4)) {  // fill bytes ran up to the end of the file
+      return r.Error(r.size(), "file ends before the JPEG frame header (SOF)");
     }
     const uint32_t len = r.Be16(off + 2);
     if (len < 2) return r.Error(off + 2, "JPEG segment length below 2");
@@ -175,7 +181,10 @@ bool HasImageExtension(const std::string& path) {
 
 StatusOr<ImageHeader> ReadImageHeader(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
-  if (!in) return IoError(path + ": cannot open for reading: " + std::strerror(errno));
+  if (!in) {
+    if (errno == ENOENT) return NotFound(path + ": no such file");
+    return IoError(path + ": cannot open for reading: " + std::strerror(errno));
+  }
   std::vector<uint8_t> data((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   if (in.bad()) return IoError(path + ": read failed");
   Reader r(path, std::move(data));

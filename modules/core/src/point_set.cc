@@ -19,8 +19,9 @@ void PointSet::ShiftOrigin(const Eigen::Vector3d& new_origin) {
 PointSet PointSet::Select(const std::vector<bool>& mask) const {
   PointSet out;
   out.origin = origin;
+  // Entries of the mask past the last point are ignored.
   Eigen::Index n = 0;
-  for (bool b : mask) n += b ? 1 : 0;
+  for (size_t i = 0; i < mask.size() && i < size(); ++i) n += mask[i] ? 1 : 0;
   out.positions.resize(3, n);
   if (HasNormals()) out.normals.resize(3, n);
   if (HasColors()) out.colors.resize(3, n);

@@ -22,68 +22,51 @@ const char* ParamTypeName(ParamType type) {
   return "value";
 }
 
-ParamSpec ParamSpec::Bool(std::string name, bool def) {
+namespace {
+
+ParamSpec Make(std::string name, ParamType type, nlohmann::json def = nullptr) {
   ParamSpec s;
   s.name = std::move(name);
-  s.type = ParamType::kBool;
-  s.default_value = def;
+  s.type = type;
+  s.default_value = std::move(def);
   return s;
+}
+
+}  // namespace
+
+ParamSpec ParamSpec::Bool(std::string name, bool def) {
+  return Make(std::move(name), ParamType::kBool, def);
 }
 ParamSpec ParamSpec::Int(std::string name, int64_t def) {
-  ParamSpec s;
-  s.name = std::move(name);
-  s.type = ParamType::kInt;
-  s.default_value = def;
-  return s;
+  return Make(std::move(name), ParamType::kInt, def);
 }
 ParamSpec ParamSpec::Double(std::string name, double def) {
-  ParamSpec s;
-  s.name = std::move(name);
-  s.type = ParamType::kDouble;
-  s.default_value = def;
-  return s;
+  return Make(std::move(name), ParamType::kDouble, def);
 }
 ParamSpec ParamSpec::String(std::string name, std::string def) {
-  ParamSpec s;
-  s.name = std::move(name);
-  s.type = ParamType::kString;
-  s.default_value = std::move(def);
-  return s;
+  return Make(std::move(name), ParamType::kString, std::move(def));
 }
 ParamSpec ParamSpec::Enum(std::string name, std::string def, std::vector<std::string> choices) {
-  ParamSpec s;
-  s.name = std::move(name);
-  s.type = ParamType::kEnum;
-  s.default_value = std::move(def);
+  ParamSpec s = Make(std::move(name), ParamType::kEnum, std::move(def));
   s.choices = std::move(choices);
   return s;
 }
 ParamSpec ParamSpec::Path(std::string name, PathKind kind) {
-  ParamSpec s;
-  s.name = std::move(name);
-  s.type = ParamType::kPath;
+  ParamSpec s = Make(std::move(name), ParamType::kPath);
   s.path_kind = kind;
   return s;
 }
 ParamSpec ParamSpec::DoubleList(std::string name) {
-  ParamSpec s;
-  s.name = std::move(name);
-  s.type = ParamType::kDoubleList;
-  return s;
+  return Make(std::move(name), ParamType::kDoubleList);
 }
 ParamSpec ParamSpec::StringList(std::string name, std::vector<std::string> def,
                                 std::vector<std::string> choices) {
-  ParamSpec s;
-  s.name = std::move(name);
-  s.type = ParamType::kStringList;
-  s.default_value = def;
+  ParamSpec s = Make(std::move(name), ParamType::kStringList, def);
   s.choices = std::move(choices);
   return s;
 }
 ParamSpec ParamSpec::Object(std::string name, std::vector<ParamSpec> fields) {
-  ParamSpec s;
-  s.name = std::move(name);
-  s.type = ParamType::kObject;
+  ParamSpec s = Make(std::move(name), ParamType::kObject);
   s.fields = std::move(fields);
   return s;
 }

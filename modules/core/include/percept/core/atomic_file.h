@@ -37,7 +37,7 @@ Status WriteFileAtomic(const std::string& path, std::string_view data);
 // Reads a whole file; the error names the file and the OS reason.
 StatusOr<std::string> ReadFile(const std::string& path);
 
-// Creates `dir` and its parents; error names the first folder that failed.
+// Creates `dir` and its parents; the error names `dir` and the OS reason.
 Status MakeDirs(const std::string& dir);
 
 }  // namespace percept

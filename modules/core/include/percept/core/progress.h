@@ -20,7 +20,7 @@ class Progress {
   void Finish();             // prints the final line once
   uint64_t done() const { return done_; }
 
-  // Formatting, exposed for tests: "12/100 images, 3.4/s, ETA 0:26".
+  // Formatting, exposed for tests: "12/100 images (12%), 3.4/s, ETA 0:26".
   static std::string FormatLine(const std::string& label, uint64_t done, uint64_t total,
                                 const std::string& unit, double elapsed_s);
 
