@@ -46,6 +46,7 @@ endfunction()
 
 add_subdirectory(modules/core)
 add_subdirectory(modules/geometry)
+add_subdirectory(modules/features)
 add_subdirectory(modules/pipeline)
 add_subdirectory(apps/percept)
 

@@ -19,5 +19,6 @@ endfunction()
 
 add_subdirectory(core)
 add_subdirectory(geometry)
+add_subdirectory(features)
 add_subdirectory(pipeline)
 add_subdirectory(integration)

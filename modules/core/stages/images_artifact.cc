@@ -1,4 +1,4 @@
-#include "images_artifact.h"
+#include "percept/stages/images_artifact.h"
 
 #include <nlohmann/json.hpp>
 

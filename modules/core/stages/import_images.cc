@@ -7,7 +7,7 @@
 
 #include <spdlog/spdlog.h>
 
-#include "images_artifact.h"
+#include "percept/stages/images_artifact.h"
 #include "percept/core/atomic_file.h"
 #include "percept/core/image_header.h"
 #include "percept/core/progress.h"

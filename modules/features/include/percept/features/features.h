@@ -1,0 +1,67 @@
+// Feature extraction: SIFT (default), RootSIFT, ORB and AKAZE through OpenCV,
+// behind an Eigen/std-only interface. Keypoints are reported in the original
+// image's pixels with COLMAP's convention (the centre of the top-left pixel is
+// (0.5, 0.5)), whatever downscaling was used for detection.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "percept/core/status.h"
+
+namespace percept::features {
+
+enum class FeatureType : uint8_t { kSift = 0, kRootSift = 1, kOrb = 2, kAkaze = 3 };
+
+const char* FeatureTypeName(FeatureType type);  // "sift", "rootsift", "orb", "akaze"
+StatusOr<FeatureType> FeatureTypeFromName(const std::string& name);
+// Binary descriptors are compared by Hamming distance, others by L2.
+bool IsBinaryDescriptor(FeatureType type);
+
+struct FeatureOptions {
+  FeatureType type = FeatureType::kSift;
+  int max_features = 8192;     // keep the strongest, spread over the image
+  int max_image_size = 3200;   // longest side for detection; larger images are downscaled
+  Status Check() const;
+};
+
+struct Keypoint {
+  float x = 0, y = 0;          // original-image pixels, COLMAP convention
+  float scale = 0;             // in original-image pixels
+  float orientation = 0;       // radians
+  float response = 0;
+};
+
+// Descriptors are one row per keypoint, as bytes: SIFT and RootSIFT are
+// quantised to uint8 (as COLMAP stores them) and compared by L2; ORB and
+// AKAZE are bit strings compared by Hamming distance.
+using DescriptorMatrix = Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+struct FeatureSet {
+  FeatureType type = FeatureType::kSift;
+  uint32_t image_width = 0, image_height = 0;
+  std::vector<Keypoint> keypoints;
+  DescriptorMatrix descriptors;  // keypoints.size() rows
+  size_t size() const { return keypoints.size(); }
+};
+
+// Reads the image (any format OpenCV reads: 8/16-bit, grey, colour, alpha),
+// converts to 8-bit grey, downscales to max_image_size, detects and describes.
+// Errors name the file. A blank image gives an empty FeatureSet, not an error.
+StatusOr<FeatureSet> ExtractFeatures(const std::string& image_path, const FeatureOptions& options);
+
+// An upper bound of the peak memory (bytes) ExtractFeatures needs for a
+// width x height image, used to bound parallelism.
+size_t EstimateExtractionMemory(uint32_t width, uint32_t height, const FeatureOptions& options);
+
+// The per-image artifact: a compact binary file with a versioned header
+// ("PFEAT", version, type, sizes, counts, then keypoints and descriptors).
+// Written atomically. Reading checks the header and sizes and names the file
+// and byte offset on error.
+Status WriteFeatures(const FeatureSet& features, const std::string& path);
+StatusOr<FeatureSet> ReadFeatures(const std::string& path);
+
+}  // namespace percept::features
