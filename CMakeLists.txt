@@ -30,6 +30,7 @@ include(UseCeres)
 include(UsePCL)
 include(UseOctoMap)
 include(UseFLANN)
+include(UseExif)
 
 option(PERCEPT_BUILD_TESTS "Build the tests" ON)
 

@@ -10,4 +10,4 @@ add_library(percept_core_stages STATIC ${CORE_STAGE_SOURCES})
 target_include_directories(percept_core_stages PUBLIC stages/include)
 target_link_libraries(percept_core_stages
   PUBLIC percept_pipeline percept_core
-  PRIVATE percept_geometry nlohmann_json::nlohmann_json)
+  PRIVATE percept_geometry nlohmann_json::nlohmann_json PkgConfig::EXIF)

@@ -9,14 +9,16 @@ namespace percept::stages {
 using nlohmann::json;
 
 std::string ImageListToJson(const ImageList& list) {
-  json j = {{"format", "percept-images"}, {"version", 1}, {"camera_source", list.camera_source}};
+  json j = {{"format", "percept-images"}, {"version", 1}};
   j["cameras"] = json::array();
-  for (const Camera& c : list.cameras) {
+  for (const ImportedCamera& ic : list.cameras) {
+    const Camera& c = ic.camera;
     j["cameras"].push_back({{"id", c.id.value()},
                             {"model", c.ModelName()},
                             {"width", c.width},
                             {"height", c.height},
-                            {"params", c.params}});
+                            {"params", c.params},
+                            {"focal_source", ic.focal_source}});
   }
   j["images"] = json::array();
   for (const ImportedImage& im : list.images) {
@@ -42,7 +44,6 @@ StatusOr<ImageList> ReadImageList(const std::string& path) {
     if (j.value("format", "") != "percept-images") {
       return ParseError(path + ": not a percept images artifact (format field)");
     }
-    list.camera_source = j.value("camera_source", "");
     for (const json& c : j.at("cameras")) {
       Camera cam;
       cam.id = CameraId(c.at("id").get<uint32_t>());
@@ -53,7 +54,7 @@ StatusOr<ImageList> ReadImageList(const std::string& path) {
       cam.height = c.at("height").get<uint64_t>();
       cam.params = c.at("params").get<std::vector<double>>();
       PERCEPT_RETURN_IF_ERROR(cam.Check().WithContext(path));
-      list.cameras.push_back(cam);
+      list.cameras.push_back({cam, c.value("focal_source", "default")});
     }
     for (const json& im : j.at("images")) {
       ImportedImage i;

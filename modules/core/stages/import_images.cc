@@ -7,6 +7,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include "percept/stages/exif.h"
 #include "percept/stages/images_artifact.h"
 #include "percept/core/atomic_file.h"
 #include "percept/core/image_header.h"
@@ -99,33 +100,43 @@ Status Run(pipeline::StageContext& ctx) {
                               " image files could be read (first: " + list.skipped[0].second + ")");
   }
 
-  // Cameras: from the config, or the prior f = 1.2 max(w, h) with the
-  // principal point at the centre (EXIF focal lengths come with the features).
+  // Cameras: intrinsics from the config; else the EXIF focal length (35 mm
+  // equivalent) with the principal point at the centre; else the prior
+  // f = 1.2 max(w, h), as COLMAP does.
   const json& cam = p["camera"];
   const CameraModelId model = *CameraModelFromName(cam["model"].get<std::string>());
   const std::vector<double> given = cam.value("params", std::vector<double>{});
   const bool single = cam["single"];
-  list.camera_source = given.empty() ? "prior" : "config";
-  auto make_camera = [&](uint32_t id, uint32_t w, uint32_t h) {
-    Camera c;
+  const bool use_exif = cam["exif"];
+  auto make_camera = [&](uint32_t id, const ImportedImage& im) {
+    ImportedCamera ic;
+    Camera& c = ic.camera;
     c.id = CameraId(id);
     c.model = model;
-    c.width = w;
-    c.height = h;
+    c.width = im.width;
+    c.height = im.height;
     if (!given.empty()) {
       c.params = given;
-    } else {
-      const double f = 1.2 * std::max(w, h);
-      const double cx = w / 2.0, cy = h / 2.0;
-      switch (model) {
-        case CameraModelId::kSimplePinhole: c.params = {f, cx, cy}; break;
-        case CameraModelId::kPinhole: c.params = {f, f, cx, cy}; break;
-        case CameraModelId::kSimpleRadial: c.params = {f, cx, cy, 0}; break;
-        case CameraModelId::kRadial: c.params = {f, cx, cy, 0, 0}; break;
-        case CameraModelId::kOpenCV: c.params = {f, f, cx, cy, 0, 0, 0, 0}; break;
+      ic.focal_source = "config";
+      return ic;
+    }
+    double f = 1.2 * std::max(im.width, im.height);
+    if (use_exif) {
+      if (auto exif = ReadExifFocal(im.path, im.width, im.height)) {
+        f = exif->focal_px;
+        ic.focal_source = "exif";
+        spdlog::debug("{}: EXIF focal {:.1f} px from {} ({})", im.path, f, exif->source, exif->camera);
       }
     }
-    return c;
+    const double cx = im.width / 2.0, cy = im.height / 2.0;
+    switch (model) {
+      case CameraModelId::kSimplePinhole: c.params = {f, cx, cy}; break;
+      case CameraModelId::kPinhole: c.params = {f, f, cx, cy}; break;
+      case CameraModelId::kSimpleRadial: c.params = {f, cx, cy, 0}; break;
+      case CameraModelId::kRadial: c.params = {f, cx, cy, 0, 0}; break;
+      case CameraModelId::kOpenCV: c.params = {f, f, cx, cy, 0, 0, 0, 0}; break;
+    }
+    return ic;
   };
   if (single) {
     const ImportedImage& first = list.images.front();
@@ -138,22 +149,25 @@ Status Run(pipeline::StageContext& ctx) {
                                   "; set camera.single: false");
       }
     }
-    list.cameras.push_back(make_camera(1, first.width, first.height));
+    list.cameras.push_back(make_camera(1, first));
     for (ImportedImage& im : list.images) im.camera_id = 1;
   } else {
     for (ImportedImage& im : list.images) {
       im.camera_id = im.id;
-      list.cameras.push_back(make_camera(im.id, im.width, im.height));
+      list.cameras.push_back(make_camera(im.id, im));
     }
   }
+  size_t known = 0;
+  for (const auto& c : list.cameras) known += c.KnownIntrinsics() ? 1 : 0;
 
   PERCEPT_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir() + "/images.json", ImageListToJson(list)));
   ctx.AddOutput("images", "images.json");
   ctx.metrics()["images"] = list.images.size();
   ctx.metrics()["skipped"] = list.skipped.size();
   ctx.metrics()["cameras"] = list.cameras.size();
-  spdlog::info("import_images: {} images, {} skipped, {} camera(s) ({})", list.images.size(),
-               list.skipped.size(), list.cameras.size(), list.camera_source);
+  ctx.metrics()["cameras_with_known_focal"] = known;
+  spdlog::info("import_images: {} images, {} skipped, {} camera(s), {} with a known focal length",
+               list.images.size(), list.skipped.size(), list.cameras.size(), known);
   return Status::Ok();
 }
 
@@ -192,8 +206,10 @@ pipeline::StageDef ImportImagesStage() {
           {ParamSpec::Enum("model", "SIMPLE_RADIAL", ModelNames())
                .Doc("camera model, with COLMAP's name and parameter order"),
            ParamSpec::DoubleList("params").Optional().Doc(
-               "intrinsics in the model's order; absent = prior f = 1.2 max(w, h), centred"),
-           ParamSpec::Bool("single", false).Doc("all images share one camera")})
+               "intrinsics in the model's order; absent = EXIF focal or the prior f = 1.2 max(w, h), centred"),
+           ParamSpec::Bool("single", false).Doc("all images share one camera"),
+           ParamSpec::Bool("exif", true)
+               .Doc("without params, take the focal length from EXIF (35 mm equivalent) when present")})
           .Doc("camera model and intrinsics"),
   };
   def.outputs = {{"images", "images.json: image names, paths, sizes, cameras"}};

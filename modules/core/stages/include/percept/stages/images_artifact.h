@@ -18,11 +18,24 @@ struct ImportedImage {
   uint32_t camera_id = 0;
 };
 
+struct ImportedCamera {
+  Camera camera;
+  // Where the focal length came from: "config", "exif" or "default" (the
+  // prior 1.2 max(w, h)). Only config and exif count as known intrinsics.
+  std::string focal_source = "default";
+  bool KnownIntrinsics() const { return focal_source != "default"; }
+};
+
 struct ImageList {
-  std::vector<Camera> cameras;
+  std::vector<ImportedCamera> cameras;
   std::vector<ImportedImage> images;
   std::vector<std::pair<std::string, std::string>> skipped;  // path, reason
-  std::string camera_source;  // "config" or "prior"
+  const ImportedCamera* FindCamera(uint32_t id) const {
+    for (const auto& c : cameras) {
+      if (c.camera.id.value() == id) return &c;
+    }
+    return nullptr;
+  }
 };
 
 std::string ImageListToJson(const ImageList& list);
