@@ -19,6 +19,8 @@
 #include "percept/pipeline/config.h"
 #include "percept/pipeline/runner.h"
 #include "percept/stages/core.h"
+#include "percept/stages/features.h"
+#include "percept/stages/geometry.h"
 
 namespace {
 
@@ -153,6 +155,8 @@ int main(int argc, char** argv) {
 
   StageRegistry registry;
   percept::Status reg = percept::stages::RegisterCoreStages(registry);
+  if (reg.ok()) reg = percept::stages::RegisterFeaturesStages(registry);
+  if (reg.ok()) reg = percept::stages::RegisterGeometryStages(registry);
   if (!reg.ok()) {
     std::cerr << "percept: internal error: " << reg.message() << "\n";
     return 1;

@@ -1,5 +1,5 @@
 file(GLOB INTEGRATION_TEST_SOURCES CONFIGURE_DEPENDS *_test.cc)
 percept_test(integration_tests integration
   SOURCES ${INTEGRATION_TEST_SOURCES}
-  LIBS percept_core nlohmann_json::nlohmann_json)
+  LIBS percept_geometry_stages percept_geometry percept_core nlohmann_json::nlohmann_json)
 add_dependencies(integration_tests percept)

@@ -81,18 +81,25 @@ TEST_F(CliTest, DefaultPipelineRunsAndReports) {
   EXPECT_EQ(images["images"][0]["width"], 1536);
   EXPECT_EQ(images["images"][0]["height"], 1024);
   EXPECT_EQ(images["cameras"][0]["model"], "PINHOLE");
+  ASSERT_EQ(report["stages"].size(), 4u);
+  const json& verification = report["stages"][3];
+  EXPECT_EQ(verification["id"], "verification");
+  EXPECT_EQ(verification["metrics"]["pairs_tried"], 28);  // 8 images, exhaustive
+  // Every adjacent pair of this sequence overlaps strongly; far pairs may not.
+  EXPECT_GE(verification["metrics"]["pairs_verified"].get<int>(), 7);
 
   Result again = RunPercept({"run", kSource + "/configs/default.yaml", "--workspace", ws});
   ASSERT_EQ(again.exit_code, 0);
-  EXPECT_NE(again.out.find("0 ran, 1 cached"), std::string::npos) << again.out;
+  EXPECT_NE(again.out.find("0 ran, 4 cached"), std::string::npos) << again.out;
 }
 
 TEST_F(CliTest, MisspeltKeyIsAConfigError) {
-  const std::string cfg = ImportConfig(kImages, "      max_imgaes: 3\n");
+  // The example of the foundation issue, verbatim.
+  const std::string cfg = ImportConfig(kImages, "  - features:\n      max_featres: 8192\n");
   Result r = RunPercept({"validate", cfg});
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find(cfg + ":6:7: unknown key 'max_imgaes' in stage 'import_images'; did you "
-                             "mean 'max_images'?"),
+  EXPECT_NE(r.err.find(cfg + ":7:7: unknown key 'max_featres' in stage 'features'; did you mean "
+                             "'max_features'?"),
             std::string::npos)
       << r.err;
   EXPECT_EQ(RunPercept({"run", cfg}).exit_code, 2);

@@ -20,6 +20,8 @@ const char* FeatureTypeName(FeatureType type);  // "sift", "rootsift", "orb", "a
 StatusOr<FeatureType> FeatureTypeFromName(const std::string& name);
 // Binary descriptors are compared by Hamming distance, others by L2.
 bool IsBinaryDescriptor(FeatureType type);
+// Bytes per descriptor: 128 (SIFT, RootSIFT), 32 (ORB), 61 (AKAZE, 486 bits).
+size_t DescriptorBytes(FeatureType type);
 
 struct FeatureOptions {
   FeatureType type = FeatureType::kSift;
@@ -30,14 +32,18 @@ struct FeatureOptions {
 
 struct Keypoint {
   float x = 0, y = 0;          // original-image pixels, COLMAP convention
-  float scale = 0;             // in original-image pixels
-  float orientation = 0;       // radians
-  float response = 0;
+  float scale = 0;             // in original-image pixels: half of OpenCV's
+                               // KeyPoint::size (for SIFT the Gaussian sigma,
+                               // as COLMAP reports it)
+  float orientation = 0;       // radians (OpenCV's angle; 0 when it has none)
+  float response = 0;          // the detector's score (larger is stronger)
 };
 
 // Descriptors are one row per keypoint, as bytes: SIFT and RootSIFT are
 // quantised to uint8 (as COLMAP stores them) and compared by L2; ORB and
-// AKAZE are bit strings compared by Hamming distance.
+// AKAZE are bit strings compared by Hamming distance. SIFT and RootSIFT rows
+// are unit L2-norm vectors v stored as min(255, round(512 v)), so L2 distances
+// of rows are 512 times those of the unit vectors.
 using DescriptorMatrix = Eigen::Matrix<uint8_t, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 struct FeatureSet {
@@ -50,7 +56,12 @@ struct FeatureSet {
 
 // Reads the image (any format OpenCV reads: 8/16-bit, grey, colour, alpha),
 // converts to 8-bit grey, downscales to max_image_size, detects and describes.
-// Errors name the file. A blank image gives an empty FeatureSet, not an error.
+// Errors name the file. A blank image gives an empty FeatureSet, not an error
+// (so does an image under 16 pixels on a side at detection size). At most max_features keypoints are kept: the strongest by response, spread
+// over the image by a grid of about max_features / 4 cells (round-robin over
+// the cells, best first), in selection order. Deterministic, whatever the
+// thread count. Uses OpenCV's global thread count (cv::setNumThreads) inside
+// one image.
 StatusOr<FeatureSet> ExtractFeatures(const std::string& image_path, const FeatureOptions& options);
 
 // An upper bound of the peak memory (bytes) ExtractFeatures needs for a

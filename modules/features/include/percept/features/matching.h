@@ -45,6 +45,12 @@ class DescriptorIndex {
 // Matches image 1 against image 2 (ratio test; with cross_check also 2 -> 1).
 // The indexes must have been built from the same FeatureSets. Thread safe for
 // concurrent calls on different pairs sharing indexes.
+// A match (i, j) has j the nearest neighbour of i with d1 < ratio * d2 (L2
+// distances, not squared, or Hamming distances; a tie or a single candidate
+// never passes); cross_check also requires i to be j's nearest neighbour in
+// image 1. Sorted by idx1. Deterministic: kd-trees are built from a fixed
+// seed. Misuse (an index of another set, mixed types, invalid options)
+// throws std::invalid_argument.
 std::vector<Match> MatchFeatures(const FeatureSet& f1, const DescriptorIndex& index1,
                                  const FeatureSet& f2, const DescriptorIndex& index2,
                                  const MatchOptions& options);

@@ -61,6 +61,9 @@ struct TwoViewModelResult {
   RansacReport report;
 };
 // x1n/x2n normalized coordinates; max_error in normalized units.
+// All three: x1.size() != x2.size() gives success = false (mask sized x1);
+// pairs with non-finite coordinates are outliers. Invalid RansacOptions throw
+// std::invalid_argument, as RunRansac does (check them first).
 TwoViewModelResult EstimateEssentialRansac(const Points2D& x1n, const Points2D& x2n,
                                            const RansacOptions& options);
 // Pixel coordinates; max_error in pixels.
@@ -72,7 +75,7 @@ TwoViewModelResult EstimateHomographyRansac(const Points2D& x1, const Points2D& 
 // --- Per-pair model selection -------------------------------------------------
 enum class TwoViewConfig : uint8_t {
   kUnverified = 0,   // too few inliers (see `reason`)
-  kDegenerate = 1,   // e.g. identical images, no motion
+  kDegenerate = 1,   // no motion: median displacement < 0.5 px (identical images)
   kCalibrated = 2,   // E
   kUncalibrated = 3, // F
   kPlanar = 4,       // H explains the scene, with translation
@@ -88,6 +91,10 @@ struct TwoViewOptions {
   int max_iterations = 10000;
   double max_h_inlier_ratio = 0.8;    // H/F or H/E above this: planar or panoramic
   double min_tri_angle_deg = 1.5;     // below: panoramic (pure rotation)
+  // Calibrated only: E is trusted when E inliers / F inliers >= this (as
+  // COLMAP's min_E_F_inlier_ratio); below, the intrinsics look wrong and the
+  // pair is treated as uncalibrated.
+  double min_e_f_inlier_ratio = 0.95;
   uint64_t seed = 0;
   Status Check() const;
 };
@@ -97,9 +104,11 @@ struct TwoViewGeometry {
   Eigen::Matrix3d E = Eigen::Matrix3d::Zero();
   Eigen::Matrix3d F = Eigen::Matrix3d::Zero();
   Eigen::Matrix3d H = Eigen::Matrix3d::Zero();
-  Rigid3 cam2_from_cam1;  // calibrated/planar only; |t| = 1
+  Rigid3 cam2_from_cam1;  // calibrated/planar: |t| = 1; panoramic: t = 0
   std::vector<uint32_t> inliers;  // indices into the pair's match list
-  double h_f_inlier_ratio = 0.0;  // H inliers / F (or E) inliers
+  // H inliers / F (or E) inliers. H's RANSAC stops once it could have found
+  // a plane above max_h_inlier_ratio, so below that the ratio is a lower bound.
+  double h_f_inlier_ratio = 0.0;
   double median_tri_angle_deg = 0.0;
   std::string reason;             // why unverified or degenerate
 };

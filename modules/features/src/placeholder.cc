@@ -1,1 +1,0 @@
-namespace percept::features {}

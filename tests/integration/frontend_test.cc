@@ -1,0 +1,99 @@
+// The SfM front end end to end (import_images, features, matching,
+// verification) through the CLI, checked against ground-truth cameras:
+// the relative rotation of each adjacent pair from E, and its inlier count.
+#include <filesystem>
+#include <fstream>
+#include <map>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "integration/run_util.h"
+#include "percept/core/pose.h"
+#include "percept/geometry/camera_evaluation.h"
+#include "percept/stages/geometry.h"
+
+namespace percept {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using testing::RunPercept;
+
+struct PairCheck {
+  std::string name1, name2;
+  double rotation_error_deg = 0;
+  size_t inliers = 0;
+  std::string config;
+};
+
+// Runs the front end on `images` (sequential pairs) and compares each pair's
+// relative rotation with the ground truth in `gt_dir` (Strecha format).
+std::vector<PairCheck> RunAndCompare(const std::string& tag, const std::string& images,
+                                     const std::string& gt_dir, const std::string& params) {
+  const std::string dir = (fs::path(::testing::TempDir()) / ("frontend_" + tag)).lexically_normal().string();
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::ofstream(dir + "/c.yaml") << "version: 1\nworkspace: ws\nstages:\n"
+                                 << "  - import_images: {path: " << images
+                                 << ", camera: {model: PINHOLE, params: [" << params << "], single: true}}\n"
+                                 << "  - features: {max_features: 8192}\n"
+                                 << "  - matching: {pairs: sequential, window: 1}\n"
+                                 << "  - verification: {min_inliers: 15, max_error_px: 4.0}\n";
+  auto r = RunPercept({"run", dir + "/c.yaml"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream in(dir + "/ws/import_images/images.json");
+  const json images_json = json::parse(in);
+  std::map<uint32_t, std::string> names;
+  for (const auto& im : images_json["images"]) names[im["id"]] = im["name"];
+  auto gt = geometry::ReadStrechaCameras(gt_dir);
+  EXPECT_TRUE(gt.ok()) << gt.status().message();
+  std::map<std::string, Rigid3> gt_by_name;
+  for (const auto& p : *gt) gt_by_name[p.name] = p.cam_from_world;
+  auto pairs = stages::ReadTwoViewGeometries(dir + "/ws/verification/two_view_geometries.bin");
+  EXPECT_TRUE(pairs.ok()) << pairs.status().message();
+  std::vector<PairCheck> out;
+  for (const auto& p : *pairs) {
+    PairCheck c;
+    c.name1 = names[p.image1];
+    c.name2 = names[p.image2];
+    const Rigid3 gt_rel = gt_by_name.at(c.name2) * gt_by_name.at(c.name1).Inverse();
+    c.rotation_error_deg =
+        RotationAngleDeg(p.geometry.cam2_from_cam1.rotation.conjugate() * gt_rel.rotation);
+    c.inliers = p.geometry.inliers.size();
+    c.config = geometry::TwoViewConfigName(p.geometry.config);
+    out.push_back(c);
+  }
+  return out;
+}
+
+TEST(FrontEnd, HerzJesuFullResolutionAdjacentPairs) {
+  const std::string root = std::string(PERCEPT_SHARED_DATASETS) + "/sfm/herz-jesus-p8";
+  if (!fs::exists(root + "/images/0000.jpg")) GTEST_SKIP() << "shared dataset absent: " << root;
+  const auto checks = RunAndCompare("full", root + "/images", root + "/gt_dense_cameras",
+                                    "2759.48, 2764.16, 1520.69, 1006.81");
+  ASSERT_EQ(checks.size(), 7u);
+  for (const auto& c : checks) {
+    EXPECT_EQ(c.config, "calibrated") << c.name1 << "-" << c.name2;
+    // Issue 3's acceptance margins: within 0.3 deg of the ground truth, and at
+    // least 1000 inliers per adjacent pair.
+    EXPECT_LT(c.rotation_error_deg, 0.3) << c.name1 << "-" << c.name2;
+    EXPECT_GE(c.inliers, 1000u) << c.name1 << "-" << c.name2;
+  }
+}
+
+TEST(FrontEnd, EmbeddedHalfResolutionAdjacentPairs) {
+  const std::string root = std::string(PERCEPT_SOURCE_DIR) + "/datasets/herz-jesus-p8";
+  const auto checks = RunAndCompare("half", root + "/images", root + "/gt",
+                                    "1379.74, 1382.08, 760.345, 503.405");
+  ASSERT_EQ(checks.size(), 7u);
+  for (const auto& c : checks) {
+    EXPECT_EQ(c.config, "calibrated") << c.name1 << "-" << c.name2;
+    // Half the resolution: pixel noise doubles in angle, so a wider margin.
+    EXPECT_LT(c.rotation_error_deg, 0.5) << c.name1 << "-" << c.name2;
+    EXPECT_GE(c.inliers, 300u) << c.name1 << "-" << c.name2;
+  }
+}
+
+}  // namespace
+}  // namespace percept
