@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <iostream>
@@ -108,9 +109,30 @@ void PrintSummary(const percept::pipeline::RunReport& report) {
   if (fs::exists(ws + "/points.ply")) std::cout << "  points   " << ws << "/points.ply\n";
 }
 
+// Large image buffers (SIFT's doubled-resolution pyramid is over 1 GB for a
+// 3072x2048 photo) are allocated and freed per image. With 4 KB pages every
+// new buffer costs hundreds of thousands of first-touch page faults, which on
+// virtual machines dominate the run time; glibc's malloc can back them with
+// transparent huge pages instead, but only when told at process start. So
+// percept re-executes itself once with GLIBC_TUNABLES=glibc.malloc.hugetlb=1
+// (measured: SIFT on 3 full-resolution Herz-Jesu images, one thread, 16.1 s
+// -> 7.2 s). PERCEPT_NO_HUGEPAGES=1 turns this off.
+void EnableHugePagesAndReexec(char** argv) {
+  if (std::getenv("PERCEPT_NO_HUGEPAGES") != nullptr) return;
+  const char* tunables = std::getenv("GLIBC_TUNABLES");
+  const std::string current = tunables ? tunables : "";
+  if (current.find("glibc.malloc.hugetlb") != std::string::npos) return;
+  const std::string value = current.empty() ? "glibc.malloc.hugetlb=1"
+                                            : current + ":glibc.malloc.hugetlb=1";
+  if (setenv("GLIBC_TUNABLES", value.c_str(), 1) != 0) return;
+  execv("/proc/self/exe", argv);
+  // exec failed: carry on with the default allocator.
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  EnableHugePagesAndReexec(argv);
   CLI::App app{"percept: structure from motion, point clouds, maps and recognition, "
                "driven by one YAML pipeline"};
   app.require_subcommand(1);

@@ -3,6 +3,7 @@
 // the relative rotation of each adjacent pair from E, and its inlier count.
 #include <filesystem>
 #include <fstream>
+#include <iostream>
 #include <map>
 
 #include <gtest/gtest.h>
@@ -62,6 +63,8 @@ std::vector<PairCheck> RunAndCompare(const std::string& tag, const std::string& 
         RotationAngleDeg(p.geometry.cam2_from_cam1.rotation.conjugate() * gt_rel.rotation);
     c.inliers = p.geometry.inliers.size();
     c.config = geometry::TwoViewConfigName(p.geometry.config);
+    std::cout << tag << " " << c.name1 << "-" << c.name2 << ": " << c.config << ", "
+              << c.inliers << " inliers, rotation error " << c.rotation_error_deg << " deg\n";
     out.push_back(c);
   }
   return out;

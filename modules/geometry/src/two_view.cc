@@ -263,10 +263,10 @@ inline double SampsonDenominator(const Eigen::Matrix3d& F,
 }
 
 // Non-minimal refit of F (or E, projected to singular values (1, 1, 0)) on
-// the inliers: the normalized 8-point, iteratively reweighted by the inverse
-// gradient norm of the current model, so that each pass minimises the
-// Sampson error of the previous one (much closer to the maximum-likelihood
-// estimate than the plain algebraic fit).
+// the inliers, used for LO: the normalized 8-point, iteratively reweighted by
+// the inverse gradient norm of the current model, so that each pass
+// minimises the Sampson error linearised at the previous one rather than
+// the algebraic error.
 constexpr int kRefitPasses = 3;
 
 bool RefitEpipolar(const Points2D& x1, const Points2D& x2,
@@ -295,8 +295,7 @@ bool RefitEpipolar(const Points2D& x1, const Points2D& x2,
   return refit;
 }
 
-// --- RANSAC estimators
-// ---------------------------------------------------------
+// --- RANSAC estimators -----------------------------------------------------
 
 class EssentialEstimator {
  public:
@@ -398,17 +397,17 @@ class HomographyEstimator {
   const Points2D& x2_;
 };
 
-// --- Final nonlinear refinement
-// -------------------------------------------------
+// --- Final nonlinear refinement --------------------------------------------
 //
 // After RANSAC, E or F is refined on its inliers by Levenberg-Marquardt on
 // the (signed) Sampson distances, over a minimal parameterization: E =
 // [t]x R with R <- exp([w]x) R and t moved in its tangent plane (5 dof); F =
 // U diag(1, s, 0) V^T with U <- U exp([a]x), V <- V exp([b]x), s (7 dof,
-// Bartoli and Sturm's orthonormal representation). Linear refits minimise an
-// algebraic or reweighted error and their projection onto the essential or
-// rank-2 manifold moves them off the optimum; this step brings the model to
-// the (local) maximum-likelihood fit, which matters for the pose.
+// Bartoli and Sturm's orthonormal representation), with a Cauchy loss.
+// Linear refits minimise an algebraic or reweighted error and their
+// projection onto the essential or rank-2 manifold moves them off the
+// optimum; this step brings the model close to the maximum-likelihood fit,
+// which matters for the pose.
 
 Eigen::Matrix3d SkewMatrix(const Eigen::Vector3d& v) {
   Eigen::Matrix3d m;
@@ -435,7 +434,6 @@ void TangentBasis(const Eigen::Vector3d& t, Eigen::Vector3d* b1,
 class EssentialParameterization {
  public:
   static constexpr int kDim = 5;
-  static constexpr bool kEssential = true;
   explicit EssentialParameterization(const Eigen::Matrix3d& E) {
     Eigen::Matrix3d R2;
     DecomposeEssential(E, &R_, &R2, &t_);  // any of the four gives +-E
@@ -459,7 +457,6 @@ class EssentialParameterization {
 class FundamentalParameterization {
  public:
   static constexpr int kDim = 7;
-  static constexpr bool kEssential = false;
   explicit FundamentalParameterization(const Eigen::Matrix3d& F) {
     const Eigen::JacobiSVD<Eigen::Matrix3d> svd(
         F, Eigen::ComputeFullU | Eigen::ComputeFullV);
@@ -599,7 +596,6 @@ struct NoRefinement {};
 // the number of refine / re-select rounds.
 constexpr double kRefineLossScale = 0.25;
 constexpr int kRefineRounds = 4;
-constexpr bool kRefineFromLinearFits = false;
 
 template <typename Estimator, typename Parameterization = NoRefinement>
 TwoViewModelResult RunTwoViewRansac(const Points2D& x1, const Points2D& x2,
@@ -615,50 +611,30 @@ TwoViewModelResult RunTwoViewRansac(const Points2D& x1, const Points2D& x2,
   if constexpr (!std::is_same_v<Parameterization, NoRefinement>) {
     // The inliers of the best model include outliers that happen to lie
     // within the threshold of it, and a least-squares fit bends towards them
-    // (while the Sampson cost of relative pose also has nearby local minima,
-    // the bas-relief ambiguity of narrow fields of view). So: robust (Cauchy)
-    // refinement on the inliers, from the best model and, in the first round,
-    // from the two linear fits (plain and reweighted 8-point) on its inliers;
-    // keep the lowest MSAC cost (the RANSAC objective); re-select the
-    // inliers and repeat while the cost decreases.
+    // (seen: 0.3 deg of rotation from 8 such outliers among 1000 inliers),
+    // into a local optimum of the MSAC cost that re-selecting the inliers
+    // does not leave. So: robust (Cauchy) refinement on the inliers, keep it
+    // when the MSAC cost (the RANSAC objective) decreases, re-select the
+    // inliers and repeat.
     const double loss_scale = kRefineLossScale * options.max_error;
     for (int round = 0; round < kRefineRounds && ransac.report.success;
          ++round) {
       const std::vector<size_t> inliers =
           MaskIndices(ransac.report.inlier_mask);
-      std::vector<Eigen::Matrix3d> starts = {ransac.model};
-      if (round == 0 && kRefineFromLinearFits) {
-        Points2D s1, s2;
-        Gather(x1, inliers, &s1);
-        Gather(x2, inliers, &s2);
-        Eigen::Matrix3d linear;
-        if (WeightedEightPoint(s1, s2, nullptr, &linear))
-          starts.push_back(Parameterization::kEssential
-                               ? ProjectToEssential(linear)
-                               : linear);
-        Eigen::Matrix3d reweighted = ransac.model;
-        if (RefitEpipolar(x1, x2, inliers, Parameterization::kEssential,
-                          &reweighted))
-          starts.push_back(reweighted);
-      }
-      bool improved = false;
-      for (const Eigen::Matrix3d& start : starts) {
-        const Eigen::Matrix3d refined =
-            RefineSampson<Parameterization>(start, x1, x2, inliers, loss_scale);
-        std::vector<bool> mask;
-        size_t num_inliers = 0;
-        const double cost = MsacCost(estimator, refined, options.max_error,
-                                     &mask, &num_inliers);
-        if (!(cost < ransac.report.score) ||
-            num_inliers < static_cast<size_t>(Estimator::kMinSampleSize))
-          continue;
-        ransac.model = refined;
-        ransac.report.score = cost;
-        ransac.report.num_inliers = num_inliers;
-        ransac.report.inlier_mask = std::move(mask);
-        improved = true;
-      }
+      const Eigen::Matrix3d refined = RefineSampson<Parameterization>(
+          ransac.model, x1, x2, inliers, loss_scale);
+      std::vector<bool> mask;
+      size_t num_inliers = 0;
+      const double cost =
+          MsacCost(estimator, refined, options.max_error, &mask, &num_inliers);
+      const bool improved =
+          cost < ransac.report.score &&
+          num_inliers >= static_cast<size_t>(Estimator::kMinSampleSize);
       if (!improved) break;
+      ransac.model = refined;
+      ransac.report.score = cost;
+      ransac.report.num_inliers = num_inliers;
+      ransac.report.inlier_mask = std::move(mask);
     }
   }
   result.success = ransac.report.success;
@@ -669,8 +645,7 @@ TwoViewModelResult RunTwoViewRansac(const Points2D& x1, const Points2D& x2,
   return result;
 }
 
-// --- Pose recovery
-// --------------------------------------------------------------
+// --- Pose recovery ---------------------------------------------------------
 
 // The chosen (R, t) of E, with the per-point cheirality mask and angles
 // (radians; for points not in front the value is meaningless) over `indices`
