@@ -1,5 +1,6 @@
 // Tests for percept/core/atomic_file.h: atomic writes, discarded writes,
 // failures that name the path, ReadFile and MakeDirs.
+#include "test_util.h"
 #include "percept/core/atomic_file.h"
 
 #include <gtest/gtest.h>
@@ -16,40 +17,14 @@ namespace {
 
 namespace fs = std::filesystem;
 
-class TempDir {
+class TempDir : public test::TempDir {
  public:
-  TempDir() {
-    static int counter = 0;
-    path_ = fs::temp_directory_path() /
-            ("percept_atomic_file_test_" + std::to_string(::getpid()) + "_" +
-             std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  std::string Sub(const std::string& rel) const {
-    return (path_ / rel).string();
-  }
-
- private:
-  fs::path path_;
+  TempDir() : test::TempDir("percept_atomic_file_test") {}
 };
 
-// Reads a file with the standard library, independently of ReadFile.
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in),
-                     std::istreambuf_iterator<char>());
-}
+using test::Slurp;
 
-void Spit(const std::string& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  ASSERT_TRUE(out.good()) << path;
-}
+using test::Spit;
 
 // The names of the entries of a folder.
 std::set<std::string> Entries(const std::string& dir) {

@@ -2,6 +2,7 @@
 // synthetic blobs, invariance of the mapping under downscaling, max_features
 // and spread, determinism, descriptor quantisation, bad and unusual input
 // images, and the feature type names and options.
+#include "test_util.h"
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -28,39 +29,14 @@ namespace fs = std::filesystem;
 const std::string kEmbedded =
     PERCEPT_SOURCE_DIR "/datasets/herz-jesus-p8/images";
 
-class TempDir {
+class TempDir : public test::TempDir {
  public:
-  TempDir() {
-    static int counter = 0;
-    path_ = fs::temp_directory_path() /
-            ("percept_extraction_test_" + std::to_string(::getpid()) + "_" +
-             std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  std::string Sub(const std::string& name) const {
-    return (path_ / name).string();
-  }
-
- private:
-  fs::path path_;
+  TempDir() : test::TempDir("percept_extraction_test") {}
 };
 
-std::string Slurp(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string(std::istreambuf_iterator<char>(in),
-                     std::istreambuf_iterator<char>());
-}
+using test::Slurp;
 
-void Spit(const std::string& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  ASSERT_TRUE(out.good()) << path;
-}
+using test::Spit;
 
 std::string Save(const TempDir& dir, const std::string& name,
                  const cv::Mat& image) {

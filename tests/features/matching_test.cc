@@ -1,6 +1,7 @@
 // Tests for descriptor matching (ratio test, mutual check, empty sets,
 // binary descriptors on a rotated image, thread safety and determinism) and
 // for pair selection and pair lists.
+#include "test_util.h"
 #include "percept/features/matching.h"
 
 #include <gtest/gtest.h>
@@ -31,33 +32,12 @@ using Pairs = std::vector<std::pair<uint32_t, uint32_t>>;
 const std::string kEmbedded =
     PERCEPT_SOURCE_DIR "/datasets/herz-jesus-p8/images";
 
-class TempDir {
+class TempDir : public test::TempDir {
  public:
-  TempDir() {
-    static int counter = 0;
-    path_ = fs::temp_directory_path() /
-            ("percept_matching_test_" + std::to_string(::getpid()) + "_" +
-             std::to_string(counter++));
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() {
-    std::error_code ec;
-    fs::remove_all(path_, ec);
-  }
-  std::string Sub(const std::string& name) const {
-    return (path_ / name).string();
-  }
-
- private:
-  fs::path path_;
+  TempDir() : test::TempDir("percept_matching_test") {}
 };
 
-void Spit(const std::string& path, const std::string& bytes) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-  ASSERT_TRUE(out.good()) << path;
-}
+using test::Spit;
 
 // A feature set with the given descriptor rows (keypoints at the origin).
 FeatureSet Rows(FeatureType type, const std::vector<std::vector<int>>& rows) {
