@@ -62,6 +62,17 @@ struct Nearest2 {
   int idx = -1;
   int d1 = std::numeric_limits<int>::max();
   int d2 = std::numeric_limits<int>::max();
+  // Keeps the two smallest distances seen; ties keep the earlier index.
+  void Offer(int d, size_t j) {
+    if (d >= d2) return;
+    if (d < d1) {
+      d2 = d1;
+      d1 = d;
+      idx = static_cast<int>(j);
+    } else {
+      d2 = d;
+    }
+  }
 };
 
 template <int kWords>
@@ -86,16 +97,7 @@ inline __attribute__((always_inline)) void Knn2Fixed(const uint64_t* q,
                                                      size_t n, Nearest2* out) {
   Nearest2 best;
   for (size_t j = 0; j < n; ++j) {
-    const int d = HammingFixed<kWords>(q, train + j * kWords);
-    if (d < best.d2) {
-      if (d < best.d1) {
-        best.d2 = best.d1;
-        best.d1 = d;
-        best.idx = static_cast<int>(j);
-      } else {
-        best.d2 = d;
-      }
-    }
+    best.Offer(HammingFixed<kWords>(q, train + j * kWords), j);
   }
   *out = best;
 }
@@ -115,17 +117,7 @@ __attribute__((target_clones("popcnt", "default"))) void HammingKnn2(
     } else {
       Nearest2 best;
       for (size_t j = 0; j < n; ++j) {
-        const int d =
-            HammingAny(q, train + j * static_cast<size_t>(words), words);
-        if (d < best.d2) {
-          if (d < best.d1) {
-            best.d2 = best.d1;
-            best.d1 = d;
-            best.idx = static_cast<int>(j);
-          } else {
-            best.d2 = d;
-          }
-        }
+        best.Offer(HammingAny(q, train + j * static_cast<size_t>(words), words), j);
       }
       out[i] = best;
     }

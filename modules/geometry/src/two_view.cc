@@ -297,12 +297,15 @@ bool RefitEpipolar(const Points2D& x1, const Points2D& x2,
 
 // --- RANSAC estimators -----------------------------------------------------
 
-class EssentialEstimator {
+// E (5-point sample, kEssential) and F (7-point sample): the same estimator
+// apart from the minimal solver and the projection used when refitting.
+template <bool kEssential>
+class EpipolarEstimator {
  public:
   using Model = Eigen::Matrix3d;
-  static constexpr int kMinSampleSize = 5;
+  static constexpr int kMinSampleSize = kEssential ? 5 : 7;
 
-  EssentialEstimator(const Points2D& x1, const Points2D& x2)
+  EpipolarEstimator(const Points2D& x1, const Points2D& x2)
       : x1_(x1), x2_(x2) {}
   size_t NumData() const { return x1_.size(); }
 
@@ -310,19 +313,19 @@ class EssentialEstimator {
     Points2D s1, s2;
     Gather(x1_, sample, &s1);
     Gather(x2_, sample, &s2);
-    return EssentialFivePoint(s1, s2);
+    return kEssential ? EssentialFivePoint(s1, s2) : FundamentalSevenPoint(s1, s2);
   }
 
-  void SquaredResiduals(const Model& E, std::vector<double>* out) const {
+  void SquaredResiduals(const Model& M, std::vector<double>* out) const {
     out->resize(x1_.size());
     for (size_t i = 0; i < x1_.size(); ++i)
-      (*out)[i] = SampsonSquared(E, x1_[i], x2_[i]);
+      (*out)[i] = SampsonSquared(M, x1_[i], x2_[i]);
   }
 
-  // Sampson-weighted 8-point on the inliers, projected to an essential
-  // matrix.
-  bool Refit(const std::vector<size_t>& inliers, Model* E) const {
-    return RefitEpipolar(x1_, x2_, inliers, /*essential=*/true, E);
+  // Sampson-weighted 8-point on the inliers (for E, projected to an
+  // essential matrix).
+  bool Refit(const std::vector<size_t>& inliers, Model* M) const {
+    return RefitEpipolar(x1_, x2_, inliers, kEssential, M);
   }
 
  private:
@@ -330,36 +333,8 @@ class EssentialEstimator {
   const Points2D& x2_;
 };
 
-class FundamentalEstimator {
- public:
-  using Model = Eigen::Matrix3d;
-  static constexpr int kMinSampleSize = 7;
-
-  FundamentalEstimator(const Points2D& x1, const Points2D& x2)
-      : x1_(x1), x2_(x2) {}
-  size_t NumData() const { return x1_.size(); }
-
-  std::vector<Model> Estimate(const std::vector<size_t>& sample) const {
-    Points2D s1, s2;
-    Gather(x1_, sample, &s1);
-    Gather(x2_, sample, &s2);
-    return FundamentalSevenPoint(s1, s2);
-  }
-
-  void SquaredResiduals(const Model& F, std::vector<double>* out) const {
-    out->resize(x1_.size());
-    for (size_t i = 0; i < x1_.size(); ++i)
-      (*out)[i] = SampsonSquared(F, x1_[i], x2_[i]);
-  }
-
-  bool Refit(const std::vector<size_t>& inliers, Model* F) const {
-    return RefitEpipolar(x1_, x2_, inliers, /*essential=*/false, F);
-  }
-
- private:
-  const Points2D& x1_;
-  const Points2D& x2_;
-};
+using EssentialEstimator = EpipolarEstimator<true>;
+using FundamentalEstimator = EpipolarEstimator<false>;
 
 class HomographyEstimator {
  public:

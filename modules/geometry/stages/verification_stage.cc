@@ -55,15 +55,16 @@ Status Run(pipeline::StageContext& ctx) {
   }
   // A camera counts as calibrated when its focal length came from the config
   // or EXIF (or always / never, as the `intrinsics` option says).
+  std::map<uint32_t, const Camera*> camera_by_image;
+  for (const ImportedImage& im : list.images) {
+    const ImportedCamera* c = list.FindCamera(im.camera_id);
+    const bool use = c != nullptr && intrinsics != "ignore" &&
+                     (intrinsics != "auto" || c->KnownIntrinsics());
+    camera_by_image[im.id] = use ? &c->camera : nullptr;
+  }
   auto camera_of = [&](uint32_t image_id) -> const Camera* {
-    for (const ImportedImage& im : list.images) {
-      if (im.id != image_id) continue;
-      const ImportedCamera* c = list.FindCamera(im.camera_id);
-      if (c == nullptr || intrinsics == "ignore") return nullptr;
-      if (intrinsics == "auto" && !c->KnownIntrinsics()) return nullptr;
-      return &c->camera;
-    }
-    return nullptr;
+    auto it = camera_by_image.find(image_id);
+    return it == camera_by_image.end() ? nullptr : it->second;
   };
 
   std::vector<VerifiedPair> results(pairs.size());
