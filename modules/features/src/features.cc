@@ -212,28 +212,33 @@ float ConventionOffset(FeatureType type, const cv::KeyPoint& kp,
   return 0.0f;
 }
 
-// Keypoint selection: rank by response (ties broken by position, size, angle
-// and index so that the order is total), bucket into a grid of about
-// max_features / 4 square cells, then take the best of every cell, the second
-// best of every cell, ... (round-robin, best first inside a round) until
-// max_features. Returns indices in selection order.
-std::vector<int> SelectSpread(const std::vector<cv::KeyPoint>& kps, int width,
-                              int height, int max_features) {
+// Keypoint selection: rank by scale or response (ties broken by the other,
+// then position and angle and index so that the order is total). With the
+// spread, bucket into a grid of about max_features / 4 square cells, then take
+// the best of every cell, the second best of every cell, ... (round-robin,
+// best first inside a round) until max_features. Returns indices in
+// selection order.
+std::vector<int> SelectKeypoints(const std::vector<cv::KeyPoint>& kps, int width,
+                                 int height, int max_features, FeatureSelection selection) {
   const int n = static_cast<int>(kps.size());
   std::vector<int> rank_order(static_cast<size_t>(n));
   std::iota(rank_order.begin(), rank_order.end(), 0);
-  std::sort(rank_order.begin(), rank_order.end(), [&kps](int a, int b) {
+  const bool by_scale = selection != FeatureSelection::kResponseSpread;
+  std::sort(rank_order.begin(), rank_order.end(), [&kps, by_scale](int a, int b) {
     const cv::KeyPoint& ka = kps[static_cast<size_t>(a)];
     const cv::KeyPoint& kb = kps[static_cast<size_t>(b)];
+    if (by_scale && ka.size != kb.size) return ka.size > kb.size;
     if (ka.response != kb.response) return ka.response > kb.response;
+    if (ka.size != kb.size) return ka.size > kb.size;
     if (ka.pt.y != kb.pt.y) return ka.pt.y < kb.pt.y;
     if (ka.pt.x != kb.pt.x) return ka.pt.x < kb.pt.x;
-    if (ka.size != kb.size) return ka.size > kb.size;
     if (ka.angle != kb.angle) return ka.angle < kb.angle;
     return a < b;
   });
 
-  const double cells = std::max(1.0, std::floor(max_features / 4.0));
+  const double cells = selection == FeatureSelection::kScale
+                          ? 1.0
+                          : std::max(1.0, std::floor(max_features / 4.0));
   const double cell = std::sqrt(static_cast<double>(width) * height / cells);
   const int nx = std::max(1, static_cast<int>(std::ceil(width / cell)));
   const int ny = std::max(1, static_cast<int>(std::ceil(height / cell)));
@@ -341,7 +346,8 @@ StatusOr<FeatureSet> ExtractFromGrey(const std::string& path,
   }
 
   const std::vector<int> selected =
-      SelectSpread(d.keypoints, detect.cols, detect.rows, options.max_features);
+      SelectKeypoints(d.keypoints, detect.cols, detect.rows, options.max_features,
+                      options.selection);
   set.keypoints.resize(selected.size());
   set.descriptors.resize(static_cast<Eigen::Index>(selected.size()), bytes);
   const double scale_factor = std::sqrt(sx * sy);
@@ -371,6 +377,34 @@ const char* FeatureTypeName(FeatureType type) {
     if (t.type == type) return t.name;
   }
   return "unknown";
+}
+
+namespace {
+struct NamedSelection {
+  const char* name;
+  FeatureSelection selection;
+};
+constexpr NamedSelection kSelectionNames[] = {
+    {"scale_spread", FeatureSelection::kScaleSpread},
+    {"scale", FeatureSelection::kScale},
+    {"response_spread", FeatureSelection::kResponseSpread}};
+}  // namespace
+
+const char* FeatureSelectionName(FeatureSelection s) {
+  for (const NamedSelection& n : kSelectionNames) {
+    if (n.selection == s) return n.name;
+  }
+  return "unknown";
+}
+
+StatusOr<FeatureSelection> FeatureSelectionFromName(const std::string& name) {
+  std::vector<std::string> names;
+  for (const NamedSelection& n : kSelectionNames) {
+    if (name == n.name) return n.selection;
+    names.push_back(n.name);
+  }
+  return InvalidArgument("unknown keypoint selection '" + name + "', expected one of " +
+                         Join(names, ", "));
 }
 
 StatusOr<FeatureType> FeatureTypeFromName(const std::string& name) {

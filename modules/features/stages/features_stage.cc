@@ -35,6 +35,7 @@ Status Run(pipeline::StageContext& ctx) {
   PERCEPT_ASSIGN_OR_RETURN(options.type, features::FeatureTypeFromName(p["type"]));
   options.max_features = p["max_features"];
   options.max_image_size = p["max_image_size"];
+  PERCEPT_ASSIGN_OR_RETURN(options.selection, features::FeatureSelectionFromName(p["selection"]));
   PERCEPT_RETURN_IF_ERROR(options.Check());
 
   // Bound parallelism by memory: the largest image's estimated peak times the
@@ -123,12 +124,15 @@ pipeline::StageDef FeaturesStage() {
   pipeline::StageDef def;
   def.type = "features";
   def.module = "features";
-  def.version = 1;
+  def.version = 2;  // 2: keypoint selection by scale
   def.summary = "Detects and describes keypoints in every image (SIFT, RootSIFT, ORB, AKAZE)";
   def.params = {
       ParamSpec::Enum("type", "sift", {"sift", "rootsift", "orb", "akaze"}).Doc("detector and descriptor"),
       ParamSpec::Int("max_features", 8192).Range(1, 1000000)
-          .Doc("keep at most this many per image, strongest first, spread over the image"),
+          .Doc("keep at most this many per image (see selection)"),
+      ParamSpec::Enum("selection", "scale_spread", {"scale_spread", "scale", "response_spread"})
+          .Doc("which to keep: largest scale first over a grid (default; the most repeatable), "
+               "largest scale first (COLMAP's rule), or strongest response first over a grid"),
       ParamSpec::Int("max_image_size", 3200).Range(16, 100000)
           .Doc("detect on a copy downscaled to this longest side; keypoints stay in original pixels"),
       ParamSpec::Int("max_memory_mb", 0).Min(0)

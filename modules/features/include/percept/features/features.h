@@ -23,10 +23,27 @@ bool IsBinaryDescriptor(FeatureType type);
 // Bytes per descriptor: 128 (SIFT, RootSIFT), 32 (ORB), 61 (AKAZE, 486 bits).
 size_t DescriptorBytes(FeatureType type);
 
+// Which max_features keypoints to keep when the detector finds more.
+enum class FeatureSelection : uint8_t {
+  // Largest scale first (as COLMAP keeps its coarsest octaves), taken
+  // round-robin over a grid of about max_features / 4 cells so that every
+  // part of the image keeps some. The default: large-scale keypoints are the
+  // most repeatable across viewpoints (Sceaux Castle: median verified
+  // inliers per pair 587 against 315 for kResponseSpread).
+  kScaleSpread = 0,
+  // Largest scale first, no spatial spread (COLMAP's rule).
+  kScale = 1,
+  // Strongest detector response first, with the grid spread.
+  kResponseSpread = 2,
+};
+const char* FeatureSelectionName(FeatureSelection s);  // "scale_spread", "scale", "response_spread"
+StatusOr<FeatureSelection> FeatureSelectionFromName(const std::string& name);
+
 struct FeatureOptions {
   FeatureType type = FeatureType::kSift;
-  int max_features = 8192;     // keep the strongest, spread over the image
+  int max_features = 8192;     // how many to keep (see selection)
   int max_image_size = 3200;   // longest side for detection; larger images are downscaled
+  FeatureSelection selection = FeatureSelection::kScaleSpread;
   Status Check() const;
 };
 
@@ -57,9 +74,8 @@ struct FeatureSet {
 // Reads the image (any format OpenCV reads: 8/16-bit, grey, colour, alpha),
 // converts to 8-bit grey, downscales to max_image_size, detects and describes.
 // Errors name the file. A blank image gives an empty FeatureSet, not an error
-// (so does an image under 16 pixels on a side at detection size). At most max_features keypoints are kept: the strongest by response, spread
-// over the image by a grid of about max_features / 4 cells (round-robin over
-// the cells, best first), in selection order. Deterministic, whatever the
+// (so does an image under 16 pixels on a side at detection size). At most
+// max_features keypoints are kept, by options.selection, in selection order. Deterministic, whatever the
 // thread count. Uses OpenCV's global thread count (cv::setNumThreads) inside
 // one image.
 StatusOr<FeatureSet> ExtractFeatures(const std::string& image_path, const FeatureOptions& options);
