@@ -31,6 +31,7 @@ include(UsePCL)
 include(UseOctoMap)
 include(UseFLANN)
 include(UseExif)
+include(UseBZip2)
 
 option(PERCEPT_BUILD_TESTS "Build the tests" ON)
 
@@ -47,8 +48,10 @@ endfunction()
 
 add_subdirectory(modules/core)
 add_subdirectory(modules/geometry)
+add_subdirectory(modules/optim)
 add_subdirectory(modules/features)
 add_subdirectory(modules/pipeline)
+add_subdirectory(modules/sfm)
 add_subdirectory(apps/percept)
 
 if(PERCEPT_BUILD_TESTS)

@@ -19,6 +19,8 @@ endfunction()
 
 add_subdirectory(core)
 add_subdirectory(geometry)
+add_subdirectory(optim)
 add_subdirectory(features)
 add_subdirectory(pipeline)
+add_subdirectory(sfm)
 add_subdirectory(integration)

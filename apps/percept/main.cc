@@ -15,13 +15,18 @@
 #include <CLI/CLI.hpp>
 #include <spdlog/spdlog.h>
 
+#include "percept/core/atomic_file.h"
 #include "percept/core/logging.h"
 #include "percept/core/strings.h"
+#include "percept/optim/bal.h"
 #include "percept/pipeline/config.h"
 #include "percept/pipeline/runner.h"
 #include "percept/stages/core.h"
 #include "percept/stages/features.h"
 #include "percept/stages/geometry.h"
+#include "percept/stages/optim.h"
+#include "percept/stages/sfm.h"
+#include "reconstruct.h"
 
 namespace {
 
@@ -109,6 +114,31 @@ void PrintSummary(const percept::pipeline::RunReport& report) {
   if (fs::exists(ws + "/points.ply")) std::cout << "  points   " << ws << "/points.ply\n";
 }
 
+// What the mapper did, after a run with an sfm stage (ran or cached).
+void PrintSfmSummary(const percept::pipeline::RunReport& report) {
+  for (const auto& s : report.stages) {
+    if (s.type != "sfm" || !s.metrics.contains("images_registered")) continue;
+    const auto& m = s.metrics;
+    std::cout << "sfm: " << m.value("images_registered", 0) << " of " << m.value("images_total", 0)
+              << " images registered in " << m.value("models", nlohmann::json::array()).size()
+              << " model(s); largest: " << m.value("points", 0) << " points, mean track length "
+              << Fixed(m.value("mean_track_length", 0.0), 2) << ", mean reprojection error "
+              << Fixed(m.value("mean_reprojection_error_px", 0.0), 3) << " px\n";
+    for (const auto& u : m.value("unregistered", nlohmann::json::array())) {
+      std::cout << "  not registered: " << u.value("name", "?") << ": " << u.value("reason", "?")
+                << "\n";
+    }
+  }
+  for (const auto& s : report.stages) {
+    if (s.type != "evaluate" || !s.metrics.contains("center_error")) continue;
+    const auto& m = s.metrics;
+    std::cout << "evaluate: " << m.value("matched_images", 0) << " of "
+              << m.value("ground_truth_images", 0) << " ground-truth cameras matched; median centre error "
+              << m["center_error"].value("median", 0.0) << ", median rotation error "
+              << Fixed(m["rotation_error_deg"].value("median", 0.0), 4) << " deg\n";
+  }
+}
+
 // Large image buffers (SIFT's doubled-resolution pyramid is over 1 GB for a
 // 3072x2048 photo) are allocated and freed per image. With 4 KB pages every
 // new buffer costs hundreds of thousands of first-touch page faults, which on
@@ -127,6 +157,62 @@ void EnableHugePagesAndReexec(char** argv) {
   if (setenv("GLIBC_TUNABLES", value.c_str(), 1) != 0) return;
   execv("/proc/self/exe", argv);
   // exec failed: carry on with the default allocator.
+}
+
+// `percept ba`: solve a BAL problem. Exit 2 when the file cannot be read or
+// parsed, 1 when the solve fails, 130 when interrupted.
+struct BaArgs {
+  std::string bal, out, loss = "trivial";
+  int threads = 0, max_iterations = 100;
+  double loss_scale = 1.0;
+};
+
+int RunBa(const BaArgs& a) {
+  auto loaded = percept::optim::ReadBalProblem(a.bal);
+  if (!loaded.ok()) {
+    std::cerr << "percept ba: " << loaded.status().message() << "\n";
+    return kUsageError;
+  }
+  percept::optim::BalProblem problem = std::move(loaded).value();
+  percept::optim::BundleAdjustmentOptions options;
+  options.loss = *percept::optim::LossTypeFromName(a.loss);
+  options.loss_scale = a.loss_scale;
+  options.max_iterations = a.max_iterations;
+  options.num_threads = a.threads;
+  const std::atomic<bool>* cancel = percept::pipeline::CancelFlag();
+  options.cancelled = [cancel] { return cancel->load(); };
+  std::cout << "percept ba: " << a.bal << ": " << problem.cameras.size() << " cameras, "
+            << problem.points.size() << " points, " << problem.observations.size() << " observations\n";
+  InstallSigint();
+  const auto solved = percept::optim::SolveBalProblem(&problem, options);
+  if (!solved.ok()) {
+    std::cerr << "percept ba: " << solved.status().message() << "\n";
+    return percept::ExitCodeFor(solved.status());
+  }
+  const auto& r = *solved;
+  char line[256];
+  std::snprintf(line, sizeof(line), "  cost        %.6e -> %.6e (0.5 * sum of squared residuals)\n",
+                r.initial_cost, r.final_cost);
+  std::cout << line;
+  std::snprintf(line, sizeof(line), "  rms         %.4f -> %.4f px\n", r.initial_rms_px, r.final_rms_px);
+  std::cout << line << "  iterations  " << r.iterations << "\n"
+            << "  time        " << Fixed(r.time_s, 2) << " s\n"
+            << "  solver      " << r.solver << ", " << r.num_threads << " thread"
+            << (r.num_threads == 1 ? "" : "s") << ", loss " << a.loss << "\n"
+            << "  termination " << r.termination << "\n";
+  if (!r.success) {
+    std::cerr << "percept ba: the solver failed: " << r.termination << "\n";
+    return 1;
+  }
+  if (!a.out.empty()) {
+    const percept::Status st = percept::optim::WriteBalProblem(problem, a.out);
+    if (!st.ok()) {
+      std::cerr << "percept ba: " << st.message() << "\n";
+      return 1;
+    }
+    std::cout << "  wrote       " << a.out << "\n";
+  }
+  return 0;
 }
 
 }  // namespace
@@ -167,6 +253,38 @@ int main(int argc, char** argv) {
 
   app.add_subcommand("version", "print the version");
 
+  BaArgs ba_args;
+  auto* ba = app.add_subcommand("ba", "solve a Bundle-Adjustment-in-the-Large problem (text or .bz2)");
+  ba->add_option("--bal", ba_args.bal, "the BAL problem file")->required();
+  ba->add_option("--out", ba_args.out, "write the solved problem here (BAL text)");
+  ba->add_option("--threads", ba_args.threads, "worker threads; 0 = all cores")->check(CLI::NonNegativeNumber);
+  ba->add_option("--max-iterations", ba_args.max_iterations, "iteration cap")->check(CLI::NonNegativeNumber);
+  ba->add_option("--loss", ba_args.loss, "robust loss")
+      ->check(CLI::IsMember({"trivial", "soft_l1", "huber", "cauchy"}));
+  ba->add_option("--loss-scale", ba_args.loss_scale, "robust loss scale in pixels")
+      ->check(CLI::PositiveNumber);
+
+  percept::app::ReconstructArgs rec_args;
+  auto* reconstruct = app.add_subcommand(
+      "reconstruct",
+      "structure from motion on a folder of images: features, matching, verification, sfm, "
+      "bundle adjustment, export (WORKSPACE/sparse/0, WORKSPACE/points.ply)");
+  reconstruct->add_option("--images", rec_args.images, "the folder of images")->required();
+  reconstruct->add_option("--workspace", rec_args.workspace, "the output folder")->required();
+  reconstruct->add_option("--camera-model", rec_args.camera_model,
+                          "SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL or OPENCV "
+                          "(default SIMPLE_RADIAL, or PINHOLE with --intrinsics)");
+  reconstruct->add_option("--intrinsics", rec_args.intrinsics,
+                          "known intrinsics fx,fy,cx,cy in pixels (COLMAP convention); held fixed")
+      ->delimiter(',');
+  reconstruct->add_flag("--single-camera", rec_args.single_camera, "all images share one camera");
+  reconstruct->add_option("--ground-truth", rec_args.ground_truth,
+                          "evaluate the cameras against this ground truth (Strecha folder, COLMAP "
+                          "model or Middlebury *_par.txt)");
+  reconstruct->add_option("--threads", threads, "worker threads; 0 = all cores")
+      ->check(CLI::NonNegativeNumber);
+  reconstruct->add_flag("--force", force, "rerun every stage, ignoring the cache");
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -179,6 +297,8 @@ int main(int argc, char** argv) {
   percept::Status reg = percept::stages::RegisterCoreStages(registry);
   if (reg.ok()) reg = percept::stages::RegisterFeaturesStages(registry);
   if (reg.ok()) reg = percept::stages::RegisterGeometryStages(registry);
+  if (reg.ok()) reg = percept::stages::RegisterOptimStages(registry);
+  if (reg.ok()) reg = percept::stages::RegisterSfmStages(registry);
   if (!reg.ok()) {
     std::cerr << "percept: internal error: " << reg.message() << "\n";
     return 1;
@@ -189,6 +309,7 @@ int main(int argc, char** argv) {
       std::cout << "percept " << PERCEPT_VERSION << "\n";
       return 0;
     }
+    if (app.got_subcommand("ba")) return RunBa(ba_args);
     if (app.got_subcommand("stages")) {
       if (markdown) {
         std::cout << percept::pipeline::StagesMarkdown(registry);
@@ -218,7 +339,30 @@ int main(int argc, char** argv) {
     overrides.sets = sets;
     if (!workspace.empty()) overrides.workspace = workspace;
     if (threads >= 0) overrides.threads = threads;
-    const LoadResult loaded = percept::pipeline::LoadConfig(config_path, registry, overrides);
+    LoadResult loaded;
+    if (app.got_subcommand("reconstruct")) {
+      // The generated pipeline, saved in the workspace for `percept run`.
+      std::string error;
+      std::string yaml;
+      yaml = percept::app::ReconstructConfigYaml(rec_args, &error);
+      if (!error.empty()) {
+        std::cerr << "percept reconstruct: " << error << "\n";
+        return kUsageError;
+      }
+      const std::string ws = std::filesystem::absolute(rec_args.workspace).lexically_normal().string();
+      std::error_code ec;
+      std::filesystem::create_directories(ws, ec);
+      const std::string saved = ws + "/reconstruct.yaml";
+      const percept::Status written = percept::WriteFileAtomic(saved, yaml);
+      if (!written.ok()) {
+        std::cerr << "percept reconstruct: " << written.message() << "\n";
+        return 1;
+      }
+      overrides.workspace = ws;
+      loaded = percept::pipeline::LoadConfigFromString(yaml, saved, registry, overrides);
+    } else {
+      loaded = percept::pipeline::LoadConfig(config_path, registry, overrides);
+    }
     if (!loaded.ok()) return PrintErrors(loaded);
     const auto& config = *loaded.config;
 
@@ -237,6 +381,7 @@ int main(int argc, char** argv) {
     options.only = only;
     const auto report = percept::pipeline::RunPipeline(config, registry, options);
     if (!report.stages.empty()) PrintSummary(report);
+    PrintSfmSummary(report);
     if (!report.status.ok()) {
       std::cerr << "percept: " << (report.status.code() == percept::StatusCode::kCancelled
                                        ? "interrupted: "

@@ -1,5 +1,6 @@
 file(GLOB INTEGRATION_TEST_SOURCES CONFIGURE_DEPENDS *_test.cc)
 percept_test(integration_tests integration
   SOURCES ${INTEGRATION_TEST_SOURCES}
-  LIBS percept_geometry_stages percept_geometry percept_core nlohmann_json::nlohmann_json)
+  LIBS percept_geometry_stages percept_geometry percept_core nlohmann_json::nlohmann_json
+       opencv_core opencv_imgcodecs)
 add_dependencies(integration_tests percept)

@@ -81,7 +81,7 @@ TEST_F(CliTest, DefaultPipelineRunsAndReports) {
   EXPECT_EQ(images["images"][0]["width"], 1536);
   EXPECT_EQ(images["images"][0]["height"], 1024);
   EXPECT_EQ(images["cameras"][0]["model"], "PINHOLE");
-  ASSERT_EQ(report["stages"].size(), 4u);
+  ASSERT_EQ(report["stages"].size(), 8u);  // through sfm, bundle_adjustment, export, evaluate
   const json& verification = report["stages"][3];
   EXPECT_EQ(verification["id"], "verification");
   EXPECT_EQ(verification["metrics"]["pairs_tried"], 28);  // 8 images, exhaustive
@@ -90,7 +90,11 @@ TEST_F(CliTest, DefaultPipelineRunsAndReports) {
 
   Result again = RunPercept({"run", kSource + "/configs/default.yaml", "--workspace", ws});
   ASSERT_EQ(again.exit_code, 0);
-  EXPECT_NE(again.out.find("0 ran, 4 cached"), std::string::npos) << again.out;
+  EXPECT_NE(again.out.find("0 ran, 8 cached"), std::string::npos) << again.out;
+  // The summary ends with what the mapper did and the error against ground truth.
+  EXPECT_NE(again.out.find("sfm: 8 of 8 images registered"), std::string::npos) << again.out;
+  EXPECT_NE(again.out.find("evaluate: 8 of 8 ground-truth cameras matched"), std::string::npos)
+      << again.out;
 }
 
 TEST_F(CliTest, MisspeltKeyIsAConfigError) {

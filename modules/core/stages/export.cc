@@ -1,6 +1,9 @@
 // export: reconstruction -> COLMAP text and binary, and a PLY of the points
 // with the camera centres. Published as WORKSPACE/sparse/0 and
-// WORKSPACE/points.ply (the well-known outputs scripts rely on).
+// WORKSPACE/points.ply (the well-known outputs scripts rely on); the mapper's
+// further models, when given, as WORKSPACE/sparse/1, sparse/2, ...
+#include <filesystem>
+
 #include <spdlog/spdlog.h>
 
 #include "percept/core/atomic_file.h"
@@ -65,6 +68,28 @@ Status Run(pipeline::StageContext& ctx) {
     }
   }
   if (model) ctx.Publish("sparse/0", "sparse/0");
+  // Further models of the mapper (models/1, models/2, ...) as sparse/1, ...
+  size_t extra = 0;
+  if (model && ctx.Input("models") != nullptr) {
+    const std::string dir = ctx.InputPath("models");
+    for (size_t m = 1;; ++m) {
+      const std::string src = dir + "/" + std::to_string(m);
+      if (!std::filesystem::is_directory(src)) break;
+      PERCEPT_RETURN_IF_ERROR(ctx.Tick());
+      PERCEPT_ASSIGN_OR_RETURN(Reconstruction other, ReadColmapModel(src, ColmapFormat::kBinary));
+      const std::string rel = "sparse/" + std::to_string(m);
+      for (const std::string& format : p["formats"].get<std::vector<std::string>>()) {
+        if (format == "colmap_text" || format == "colmap_bin") {
+          PERCEPT_RETURN_IF_ERROR(WriteColmapModel(
+              other, out + "/" + rel,
+              format == "colmap_text" ? ColmapFormat::kText : ColmapFormat::kBinary));
+        }
+      }
+      ctx.Publish(rel, rel);
+      ++extra;
+    }
+  }
+  ctx.metrics()["further_models"] = extra;
   ctx.AddOutput("export", ".");
   ctx.metrics()["images"] = rec.images().size();
   ctx.metrics()["points"] = rec.points3D().size();
@@ -87,7 +112,8 @@ pipeline::StageDef ExportStage() {
       ParamSpec::Enum("ply_format", "binary", {"binary", "ascii"}).Doc("PLY encoding"),
       ParamSpec::Bool("ply_cameras", true).Doc("append the camera centres to the PLY, in magenta"),
   };
-  def.inputs = {{"reconstruction", true, "the model to export"}};
+  def.inputs = {{"reconstruction", true, "the model to export (sparse/0)"},
+                {"models", false, "the mapper's further models (sparse/1, ...)"}};
   def.outputs = {{"export", "sparse/0/ (COLMAP) and points.ply"}};
   def.run = Run;
   return def;

@@ -1,0 +1,112 @@
+#include "ceres_common.h"
+
+#include <spdlog/spdlog.h>
+
+namespace percept::optim::internal {
+
+ceres::LossFunction* MakeLoss(LossType loss, double scale) {
+  switch (loss) {
+    case LossType::kTrivial:
+      return nullptr;
+    case LossType::kSoftL1:
+      return new ceres::SoftLOneLoss(scale);
+    case LossType::kHuber:
+      return new ceres::HuberLoss(scale);
+    case LossType::kCauchy:
+      return new ceres::CauchyLoss(scale);
+  }
+  return nullptr;
+}
+
+namespace {
+
+bool SparseAvailable(ceres::SparseLinearAlgebraLibraryType* library) {
+  for (auto candidate :
+       {ceres::SUITE_SPARSE, ceres::EIGEN_SPARSE, ceres::CX_SPARSE}) {
+    if (ceres::IsSparseLinearAlgebraLibraryTypeAvailable(candidate)) {
+      *library = candidate;
+      return true;
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
+SolverChoice ChooseSolver(BundleAdjustmentOptions::Solver requested,
+                          size_t num_images, bool schur) {
+  using Solver = BundleAdjustmentOptions::Solver;
+  SolverChoice c;
+  const bool sparse = SparseAvailable(&c.sparse_library);
+  const std::string library =
+      ceres::SparseLinearAlgebraLibraryTypeToString(c.sparse_library);
+  if (!schur) {
+    if (sparse) {
+      c.linear_solver = ceres::SPARSE_NORMAL_CHOLESKY;
+      c.name = "SPARSE_NORMAL_CHOLESKY (" + library + ")";
+    } else {
+      c.linear_solver = ceres::DENSE_QR;
+      c.name = "DENSE_QR";
+    }
+    return c;
+  }
+  Solver s = requested;
+  if (s == Solver::kAuto) {
+    s = num_images <= 50 ? Solver::kDenseSchur
+                         : (num_images <= 1000 ? Solver::kSparseSchur
+                                               : Solver::kIterativeSchur);
+  }
+  if (s == Solver::kSparseSchur && !sparse) s = Solver::kIterativeSchur;
+  switch (s) {
+    case Solver::kAuto:
+    case Solver::kDenseSchur:
+      c.linear_solver = ceres::DENSE_SCHUR;
+      c.name = "DENSE_SCHUR";
+      break;
+    case Solver::kSparseSchur:
+      c.linear_solver = ceres::SPARSE_SCHUR;
+      c.name = "SPARSE_SCHUR (" + library + ")";
+      break;
+    case Solver::kIterativeSchur:
+      c.linear_solver = ceres::ITERATIVE_SCHUR;
+      c.preconditioner = ceres::SCHUR_JACOBI;
+      c.name = "ITERATIVE_SCHUR (SCHUR_JACOBI)";
+      break;
+  }
+  return c;
+}
+
+ceres::CallbackReturnType ProgressCallback::operator()(
+    const ceres::IterationSummary& s) {
+  spdlog::debug(
+      "{}: iteration {:3d}  cost {:.6e}  change {:.3e}  |gradient| {:.3e}  "
+      "|step| {:.3e}{}",
+      tag_, s.iteration, s.cost, s.cost_change, s.gradient_max_norm,
+      s.step_norm, s.step_is_successful ? "" : "  (step rejected)");
+  if (cancelled_ && cancelled_()) {
+    was_cancelled_ = true;
+    return ceres::SOLVER_ABORT;
+  }
+  return ceres::SOLVER_CONTINUE;
+}
+
+ceres::Solver::Options MakeSolverOptions(const BundleAdjustmentOptions& options,
+                                         const SolverChoice& choice,
+                                         int num_threads,
+                                         ProgressCallback* callback) {
+  ceres::Solver::Options o;
+  o.linear_solver_type = choice.linear_solver;
+  o.sparse_linear_algebra_library_type = choice.sparse_library;
+  o.preconditioner_type = choice.preconditioner;
+  o.max_num_iterations = options.max_iterations;
+  o.function_tolerance = options.function_tolerance;
+  o.gradient_tolerance = options.gradient_tolerance;
+  o.parameter_tolerance = options.parameter_tolerance;
+  o.num_threads = num_threads;
+  o.minimizer_progress_to_stdout = false;
+  o.logging_type = ceres::SILENT;
+  if (callback != nullptr) o.callbacks.push_back(callback);
+  return o;
+}
+
+}  // namespace percept::optim::internal

@@ -1,0 +1,55 @@
+// Private helpers shared by the Ceres problems of this module: losses, the
+// linear solver choice, solver options and a progress/cancel callback.
+#pragma once
+
+#include <ceres/ceres.h>
+
+#include <functional>
+#include <memory>
+#include <string>
+
+#include "percept/optim/bundle_adjustment.h"
+
+namespace percept::optim::internal {
+
+// nullptr for kTrivial (Ceres' convention for the squared loss). The caller
+// hands it to the problem, which takes ownership.
+ceres::LossFunction* MakeLoss(LossType loss, double scale);
+
+struct SolverChoice {
+  ceres::LinearSolverType linear_solver = ceres::DENSE_SCHUR;
+  ceres::SparseLinearAlgebraLibraryType sparse_library = ceres::SUITE_SPARSE;
+  ceres::PreconditionerType preconditioner = ceres::JACOBI;
+  std::string
+      name;  // for reports: "DENSE_SCHUR", "SPARSE_SCHUR (SUITE_SPARSE)", ...
+};
+
+// `schur` is false when the problem has no block to eliminate or nothing
+// left after elimination (then sparse normal Cholesky, or dense QR when no
+// sparse library exists).
+SolverChoice ChooseSolver(BundleAdjustmentOptions::Solver requested,
+                          size_t num_images, bool schur);
+
+// Logs each iteration (debug level) and polls options.cancelled.
+class ProgressCallback : public ceres::IterationCallback {
+ public:
+  ProgressCallback(std::string tag, std::function<bool()> cancelled)
+      : tag_(std::move(tag)), cancelled_(std::move(cancelled)) {}
+  ceres::CallbackReturnType operator()(
+      const ceres::IterationSummary& summary) override;
+  bool was_cancelled() const { return was_cancelled_; }
+
+ private:
+  std::string tag_;
+  std::function<bool()> cancelled_;
+  bool was_cancelled_ = false;
+};
+
+// Solver options from ours (tolerances, iterations, threads, linear solver);
+// `callback` must outlive the solve.
+ceres::Solver::Options MakeSolverOptions(const BundleAdjustmentOptions& options,
+                                         const SolverChoice& choice,
+                                         int num_threads,
+                                         ProgressCallback* callback);
+
+}  // namespace percept::optim::internal
