@@ -15,16 +15,16 @@
 #include <sstream>
 #include <string>
 #include <utility>
+#include "projection_jacobian.h"
 
 namespace percept::geometry {
 namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr double kInf = std::numeric_limits<double>::infinity();
-// Points at or below this depth (camera z) are behind the camera.
-constexpr double kMinDepth = std::numeric_limits<double>::epsilon();
-
-using Matrix23 = Eigen::Matrix<double, 2, 3>;
+using internal::kMinDepth;
+using internal::Matrix23;
+using internal::ProjectWithJacobian;
 
 std::string FormatValue(double v) {
   std::ostringstream s;
@@ -148,30 +148,6 @@ bool RigidFromPoints(const std::vector<Eigen::Vector3d>& src,
   out->rotation = Eigen::Quaterniond(R).normalized();
   out->translation = dst_mean - R * src_mean;
   return out->rotation.coeffs().allFinite() && out->translation.allFinite();
-}
-
-// Pixel of the camera-frame point xc (z > 0), its Jacobian with respect to
-// xc and with respect to a relative focal change (f -> f (1 + d)).
-void ProjectWithJacobian(const Camera& camera, const Eigen::Vector3d& xc,
-                         Eigen::Vector2d* pixel, Matrix23* d_xc,
-                         Eigen::Vector2d* d_focal) {
-  double fx, fy, cx, cy;
-  const double* extra;
-  camera_internal::Intrinsics(camera.model, camera.params.data(), &fx, &fy, &cx,
-                              &cy, &extra);
-  const double iz = 1.0 / xc.z();
-  const double u = xc.x() * iz, v = xc.y() * iz;
-  double du, dv, j00, j01, j10, j11;
-  camera_internal::Distortion(camera.model, extra, u, v, &du, &dv);
-  camera_internal::DistortionJacobian(camera.model, extra, u, v, &j00, &j01,
-                                      &j10, &j11);
-  *pixel = Eigen::Vector2d(fx * (u + du) + cx, fy * (v + dv) + cy);
-  Eigen::Matrix2d d_uv;
-  d_uv << fx * j00, fx * j01, fy * j10, fy * j11;
-  Matrix23 uv_xc;
-  uv_xc << iz, 0.0, -u * iz, 0.0, iz, -v * iz;
-  *d_xc = d_uv * uv_xc;
-  *d_focal = Eigen::Vector2d(fx * (u + du), fy * (v + dv));
 }
 
 // Squared pixel reprojection error; +inf behind the camera or non-finite.

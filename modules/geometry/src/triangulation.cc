@@ -11,16 +11,16 @@
 #include <limits>
 
 #include "percept/geometry/ransac.h"
+#include "projection_jacobian.h"
 
 namespace percept::geometry {
 namespace {
 
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 constexpr double kInf = std::numeric_limits<double>::infinity();
-// Points at or below this depth (camera z) are behind the camera.
-constexpr double kMinDepth = std::numeric_limits<double>::epsilon();
-
-using Matrix23 = Eigen::Matrix<double, 2, 3>;
+using internal::kMinDepth;
+using internal::Matrix23;
+using internal::ProjectWithJacobian;
 
 bool PoseIsFinite(const Rigid3& pose) {
   return pose.rotation.coeffs().allFinite() && pose.translation.allFinite() &&
@@ -32,27 +32,6 @@ bool CameraIsUsable(const Camera* camera) {
   for (double p : camera->params)
     if (!std::isfinite(p)) return false;
   return camera->MeanFocal() > 0.0;
-}
-
-// Pixel of the camera-frame point xc (z > 0) and its Jacobian.
-void ProjectWithJacobian(const Camera& camera, const Eigen::Vector3d& xc,
-                         Eigen::Vector2d* pixel, Matrix23* d_xc) {
-  double fx, fy, cx, cy;
-  const double* extra;
-  camera_internal::Intrinsics(camera.model, camera.params.data(), &fx, &fy, &cx,
-                              &cy, &extra);
-  const double iz = 1.0 / xc.z();
-  const double u = xc.x() * iz, v = xc.y() * iz;
-  double du, dv, j00, j01, j10, j11;
-  camera_internal::Distortion(camera.model, extra, u, v, &du, &dv);
-  camera_internal::DistortionJacobian(camera.model, extra, u, v, &j00, &j01,
-                                      &j10, &j11);
-  *pixel = Eigen::Vector2d(fx * (u + du) + cx, fy * (v + dv) + cy);
-  Eigen::Matrix2d d_uv;
-  d_uv << fx * j00, fx * j01, fy * j10, fy * j11;
-  Matrix23 uv_xc;
-  uv_xc << iz, 0.0, -u * iz, 0.0, iz, -v * iz;
-  *d_xc = d_uv * uv_xc;
 }
 
 }  // namespace

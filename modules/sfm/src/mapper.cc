@@ -98,6 +98,8 @@ class Mapper {
   size_t CompleteAndRetriangulate();
   size_t FilterPoints(const std::vector<Point3DId>& ids);
   std::vector<Point3DId> AllPoints() const;
+  StatusOr<optim::BundleAdjustmentReport> Adjust(const optim::BundleAdjustmentConfig& config,
+                                                 optim::LossType loss);
   Status LocalBundleAdjustment(uint32_t image);
   Status GlobalBundleAdjustment();
   Status GlobalRefinement();
@@ -410,6 +412,21 @@ void AddConstantCameras(const MapperInput& in, const MapperOptions& opt,
   }
 }
 
+StatusOr<optim::BundleAdjustmentReport> Mapper::Adjust(
+    const optim::BundleAdjustmentConfig& config, optim::LossType loss) {
+  optim::BundleAdjustmentOptions bopt;
+  bopt.loss = loss;
+  bopt.loss_scale = 1.0;
+  bopt.max_iterations = opt_.ba_max_iterations;
+  bopt.num_threads = opt_.num_threads;
+  bopt.cancelled = cb_.cancelled;
+  PERCEPT_ASSIGN_OR_RETURN(optim::BundleAdjustmentReport r,
+                           optim::BundleAdjust(&rec_, config, bopt));
+  if (!r.success) spdlog::warn("sfm: bundle adjustment did not converge: {}", r.termination);
+  result_.stats.ba_time_s += r.time_s;
+  return r;
+}
+
 Status Mapper::LocalBundleAdjustment(uint32_t image) {
   // The window: the new image and the registered images sharing the most
   // points with it.
@@ -460,17 +477,9 @@ Status Mapper::LocalBundleAdjustment(uint32_t image) {
   std::sort(config.constant_points.begin(), config.constant_points.end());
   AddConstantCameras(in_, opt_, rec_, &config);
   // A camera whose images are all constant is not refined by a local window.
-  optim::BundleAdjustmentOptions bopt;
-  bopt.loss = optim::LossType::kSoftL1;
-  bopt.loss_scale = 1.0;
-  bopt.max_iterations = opt_.ba_max_iterations;
-  bopt.num_threads = opt_.num_threads;
-  bopt.cancelled = cb_.cancelled;
-  PERCEPT_ASSIGN_OR_RETURN(optim::BundleAdjustmentReport r,
-                           optim::BundleAdjust(&rec_, config, bopt));
-  if (!r.success) spdlog::warn("sfm: bundle adjustment did not converge: {}", r.termination);
+  // Soft-L1 (1 px) in the local window, whose new points are not yet filtered.
+  PERCEPT_RETURN_IF_ERROR(Adjust(config, optim::LossType::kSoftL1).status());
   ++result_.stats.local_ba;
-  result_.stats.ba_time_s += r.time_s;
   std::vector<Point3DId> ids(variable.begin(), variable.end());
   std::sort(ids.begin(), ids.end());
   FilterPoints(ids);
@@ -480,16 +489,9 @@ Status Mapper::LocalBundleAdjustment(uint32_t image) {
 Status Mapper::GlobalBundleAdjustment() {
   optim::BundleAdjustmentConfig config;
   AddConstantCameras(in_, opt_, rec_, &config);
-  optim::BundleAdjustmentOptions bopt;
-  bopt.loss = optim::LossType::kTrivial;
-  bopt.max_iterations = opt_.ba_max_iterations;
-  bopt.num_threads = opt_.num_threads;
-  bopt.cancelled = cb_.cancelled;
   PERCEPT_ASSIGN_OR_RETURN(optim::BundleAdjustmentReport r,
-                           optim::BundleAdjust(&rec_, config, bopt));
-  if (!r.success) spdlog::warn("sfm: bundle adjustment did not converge: {}", r.termination);
+                           Adjust(config, optim::LossType::kTrivial));
   ++result_.stats.global_ba;
-  result_.stats.ba_time_s += r.time_s;
   spdlog::debug("sfm: global BA on {} images, {} points: rms {:.3f} -> {:.3f} px, {} iterations",
                 rec_.images().size(), rec_.points3D().size(), r.initial_rms_px, r.final_rms_px,
                 r.iterations);
