@@ -13,7 +13,8 @@ stages:
   - import_images:
       path: ../datasets/herz-jesus-p8/images
       camera: {model: PINHOLE, params: [1379.74, 1382.08, 760.345, 503.405], single: true}
-  - features:     {type: sift, max_features: 8192}
+  # RootSIFT, as COLMAP normalises its SIFT descriptors (L1_ROOT).
+  - features:     {type: rootsift, max_features: 8192}
   - matching:     {pairs: exhaustive, ratio: 0.8, cross_check: false}
   - verification: {min_inliers: 15, max_error_px: 4.0}
   - sfm:          {init_min_tri_angle_deg: 16}

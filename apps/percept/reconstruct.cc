@@ -63,7 +63,7 @@ std::string ReconstructConfigYaml(const ReconstructArgs& args, std::string* erro
     << "stages:\n"
     << "  - import_images: {path: " << Quote(images.string()) << ", camera: " << camera.str()
     << "}\n"
-    << "  - features: {type: sift, max_features: 8192}\n"
+    << "  - features: {type: rootsift, max_features: 8192}\n"  // as COLMAP (L1_ROOT)
     << "  - matching: {pairs: exhaustive}\n"
     << "  - verification: {}\n"
     << "  - sfm: {}\n"

@@ -3,6 +3,6 @@
 version: 1
 stages:
   - import_images: {path: ., camera: {model: PINHOLE, single: true}}
-  - features: {type: sift, max_features: 8192}
+  - features: {type: rootsift, max_features: 8192}  # COLMAP normalises L1_ROOT too
   - matching: {pairs: exhaustive, ratio: 0.8}
   - verification: {min_inliers: 15, max_error_px: 4.0}

@@ -72,7 +72,7 @@ TEST(SfmTest, DefaultConfigReconstructsTheEmbeddedHerzJesu) {
   const double centre = ev["center_error"]["median"], rot = ev["rotation_error_deg"]["median"];
   std::cout << "[ measured ] embedded Herz-Jesu (1536x1024): median centre error "
             << centre * 1000 << " mm, rotation " << rot << " deg\n";
-  // Measured 2026-12-13: 3.8 mm and 0.073 deg at half resolution.
+  // Measured 2026-12-13: 4.5 mm and 0.112 deg at half resolution.
   EXPECT_LT(centre, 0.006);
   EXPECT_LT(rot, 0.15);
 }
@@ -108,12 +108,12 @@ TEST(SfmTest, HerzJesuFullResolutionWithKnownIntrinsics) {
       "herz_k", {"--images", data + "/images", "--intrinsics", "2759.48,2764.16,1520.69,1006.81",
                  "--single-camera", "--ground-truth", data + "/gt_dense_cameras"});
   EXPECT_EQ(e.registered, 8);
-  // Measured 2026-12-13: 4.0 mm and 0.104 deg (3.5 mm with other keypoint
-  // tie-breaks: the spread between runs of variants is about 0.5 mm). The
-  // issue's goal is 3 mm and 0.1 deg (COLMAP 3.8 here: 3.58 mm, 0.12 deg);
-  // it is not met yet, so the margin guards what we have.
-  EXPECT_LE(e.centre, 0.005);
-  EXPECT_LE(e.rotation, 0.15);
+  // Measured 2026-12-13 (RootSIFT, 8192 per image): 3.47 mm and 0.088 deg.
+  // COLMAP 3.8 here: 3.58 mm and 0.12 deg. The issue's goal is 3 mm and
+  // 0.1 deg: the rotation meets it, the centre error does not yet, so the
+  // margins guard what we have (about 30% above the measurement).
+  EXPECT_LE(e.centre, 0.0045);
+  EXPECT_LE(e.rotation, 0.12);
 }
 
 TEST(SfmTest, HerzJesuFullResolutionWithThePriorFocalLength) {
@@ -123,7 +123,7 @@ TEST(SfmTest, HerzJesuFullResolutionWithThePriorFocalLength) {
       "herz_prior", {"--images", data + "/images", "--single-camera", "--ground-truth",
                      data + "/gt_dense_cameras"});
   EXPECT_EQ(e.registered, 8);
-  EXPECT_LE(e.centre, 0.010);  // issue goal without K: 10 mm (measured 7.1 mm)
+  EXPECT_LE(e.centre, 0.010);  // issue goal without K: 10 mm (measured 7.0 mm)
 }
 
 TEST(SfmTest, MiddleburyTempleSparseRingWithKnownIntrinsics) {
@@ -135,7 +135,7 @@ TEST(SfmTest, MiddleburyTempleSparseRingWithKnownIntrinsics) {
       "temple", {"--images", data, "--intrinsics", "1520.4,1525.9,302.82,247.37",
                  "--single-camera", "--ground-truth", data + "/templeSR_par.txt"});
   EXPECT_EQ(e.registered, 16);
-  // Measured 2.9 mm and 0.44 deg; the margin is loose (the cameras are about
+  // Measured 2.8 mm and 0.38 deg; the margin is loose (the cameras are about
   // 0.6 m from the object).
   EXPECT_LT(e.centre, 0.01);
   EXPECT_LT(e.rotation, 1.0);
