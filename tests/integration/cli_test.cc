@@ -165,6 +165,24 @@ TEST_F(CliTest, CorruptImagesAreSkippedWithAWarning) {
   EXPECT_EQ(report["stages"][0]["metrics"]["skipped"], 2);
 }
 
+// A folder of symbolic links (how benchmarks assemble image sets): each
+// image is named by its link, with or without a trailing slash on the path.
+TEST_F(CliTest, SymlinkedImagesKeepTheirLinkNames) {
+  const std::string images = dir_ + "/links";
+  fs::create_directories(images);
+  fs::create_symlink(kImages + "/0000.jpg", images + "/a.jpg");
+  fs::create_symlink(kImages + "/0001.jpg", images + "/b.jpg");
+  for (const std::string& path : {images, images + "/"}) {
+    Result r = RunPercept({"run", ImportConfig(path), "--force"});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    std::ifstream in(dir_ + "/ws/import_images/images.json");
+    const json list = json::parse(in);
+    ASSERT_EQ(list["images"].size(), 2u);
+    EXPECT_EQ(list["images"][0]["name"], "a.jpg");
+    EXPECT_EQ(list["images"][1]["name"], "b.jpg");
+  }
+}
+
 TEST_F(CliTest, EmptyOrUnreadableFolderIsARuntimeFailure) {
   fs::create_directories(dir_ + "/empty");
   Result empty = RunPercept({"run", ImportConfig(dir_ + "/empty")});

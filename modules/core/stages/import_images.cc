@@ -34,9 +34,13 @@ StatusOr<std::vector<std::pair<std::string, std::string>>> ListImages(const std:
   std::vector<std::pair<std::string, std::string>> out;
   std::error_code ec;
   if (fs::is_directory(path, ec)) {
+    // Names are relative to the folder as listed: a symbolic link keeps its
+    // own name (fs::relative would resolve it to its target's path).
+    std::string base = path;
+    while (base.size() > 1 && base.back() == '/') base.pop_back();
     auto add = [&](const fs::directory_entry& de) {
       if (de.is_regular_file() && HasImageExtension(de.path().string())) {
-        out.emplace_back(fs::relative(de.path(), path).generic_string(), de.path().string());
+        out.emplace_back(de.path().lexically_relative(base).generic_string(), de.path().string());
       }
     };
     if (recursive) {
@@ -193,7 +197,7 @@ pipeline::StageDef ImportImagesStage() {
   pipeline::StageDef def;
   def.type = "import_images";
   def.module = "core";
-  def.version = 1;
+  def.version = 2;  // 2: symbolic links keep their own names
   def.summary = "Imports a folder or list of images: names, sizes and cameras";
   def.params = {
       ParamSpec::Path("path", pipeline::PathKind::kExistingPath)
