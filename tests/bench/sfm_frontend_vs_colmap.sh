@@ -40,7 +40,10 @@ for entry in "${DATASETS[@]}"; do
     --workspace "$TMP/$name-ws" --threads "$THREADS" --force \
     --set import_images.path="$TMP/$name-imgs" \
     --set "import_images.camera.params=[${params}]" > "$TMP/p.out" 2> "$TMP/p.time"
-  p_time=$(elapsed "$TMP/p.time"); p_mem=$(peak_mb "$TMP/p.time")
+  p_time=$(elapsed "$TMP/p.time")
+  # The runner resets the kernel's peak-RSS counter before each stage (for per-stage peaks),
+  # which also lowers what /usr/bin/time sees: take the largest of both.
+  p_mem=$(/usr/bin/python3 -c "import json,sys; r=json.load(open(sys.argv[1])); print('%.0f' % max([float(sys.argv[2])] + [s.get('peak_rss_mb', 0) for s in r['stages']]))" "$TMP/$name-ws/report.json" "$(peak_mb "$TMP/p.time")")
   read -r p_pairs p_inl < <(/usr/bin/python3 - "$TMP/$name-ws/report.json" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
