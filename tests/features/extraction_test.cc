@@ -416,6 +416,30 @@ TEST(Extraction, SiftAndRootSiftQuantisation) {
   EXPECT_EQ(checked, 2000);
 }
 
+// sift_octaves keeps the first octaves of the pyramid only: with 2 (the
+// upsampled one and the original resolution) every keypoint's sigma is at
+// most 1.6 * 2^(0 + 3.5/3) = 3.59 px (the last layer of octave 0 plus the
+// half-layer subpixel refinement); without it, coarser keypoints exist.
+TEST(Extraction, SiftOctavesDropsTheCoarseOctaves) {
+  const std::string path = kEmbedded + "/0001.jpg";
+  FeatureOptions all = Options(FeatureType::kSift, 1000000);
+  FeatureOptions two = all;
+  two.sift_octaves = 2;
+  auto a = ExtractFeatures(path, all);
+  auto b = ExtractFeatures(path, two);
+  ASSERT_TRUE(a.ok() && b.ok()) << a.status().ToString();
+  ASSERT_GT(b->size(), 100u);
+  EXPECT_LT(b->size(), a->size());
+  float max_a = 0, max_b = 0;
+  for (const auto& k : a->keypoints) max_a = std::max(max_a, k.scale);
+  for (const auto& k : b->keypoints) max_b = std::max(max_b, k.scale);
+  EXPECT_LE(max_b, 3.6f);
+  EXPECT_GT(max_a, 3.6f);
+  FeatureOptions bad = all;
+  bad.sift_octaves = -1;
+  EXPECT_NE(bad.Check().message().find("sift_octaves"), std::string::npos);
+}
+
 TEST(BadInput, MissingFile) {
   auto f = ExtractFeatures("/nonexistent/dir/image.jpg", FeatureOptions());
   ASSERT_FALSE(f.ok());

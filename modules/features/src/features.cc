@@ -186,6 +186,23 @@ Detection Detect(const cv::Mat& image, const FeatureOptions& options) {
   return d;
 }
 
+// Keeps the keypoints of the first `octaves` octaves of OpenCV's SIFT
+// pyramid, counted from its upsampled octave -1 (VLFeat's num_octaves with
+// first_octave -1, as COLMAP runs it).
+void KeepSiftOctaves(int octaves, Detection* d) {
+  std::vector<cv::KeyPoint> kept;
+  cv::Mat descriptors;
+  for (size_t i = 0; i < d->keypoints.size(); ++i) {
+    int octave = d->keypoints[i].octave & 255;  // OpenCV packs octave | layer << 8
+    if (octave >= 128) octave -= 256;           // a signed byte: -1 is the upsampled one
+    if (octave > octaves - 2) continue;
+    kept.push_back(d->keypoints[i]);
+    descriptors.push_back(d->descriptors.row(static_cast<int>(i)));
+  }
+  d->keypoints = std::move(kept);
+  d->descriptors = descriptors;
+}
+
 // The offset to add to an OpenCV keypoint coordinate to get the position of
 // the feature in OpenCV's pixel-centre convention of the detection image:
 // - SIFT (OpenCV 4.6) doubles the image with a centre-aligned bilinear resize
@@ -332,6 +349,9 @@ StatusOr<FeatureSet> ExtractFromGrey(const std::string& path,
   const double sy = static_cast<double>(grey.rows) / detect.rows;
 
   Detection d = Detect(detect, options);
+  if (options.sift_octaves > 0 && !IsBinaryDescriptor(options.type)) {
+    KeepSiftOctaves(options.sift_octaves, &d);
+  }
   if (d.keypoints.empty()) return set;
   if (d.descriptors.rows != static_cast<int>(d.keypoints.size()) ||
       d.descriptors.cols != bytes ||
@@ -446,6 +466,10 @@ Status FeatureOptions::Check() const {
   if (max_features < 1) {
     return InvalidArgument("max_features: expected at least 1, got " +
                            std::to_string(max_features));
+  }
+  if (sift_octaves < 0) {
+    return InvalidArgument("sift_octaves: expected 0 (all) or more, got " +
+                           std::to_string(sift_octaves));
   }
   if (max_image_size < kMinDetectionSide) {
     return InvalidArgument("max_image_size: expected at least " +

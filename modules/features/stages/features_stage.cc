@@ -36,6 +36,7 @@ Status Run(pipeline::StageContext& ctx) {
   options.max_features = p["max_features"];
   options.max_image_size = p["max_image_size"];
   PERCEPT_ASSIGN_OR_RETURN(options.selection, features::FeatureSelectionFromName(p["selection"]));
+  options.sift_octaves = static_cast<int>(p["sift_octaves"].get<int64_t>());
   PERCEPT_RETURN_IF_ERROR(options.Check());
 
   // Bound parallelism by memory: the largest image's estimated peak times the
@@ -124,7 +125,7 @@ pipeline::StageDef FeaturesStage() {
   pipeline::StageDef def;
   def.type = "features";
   def.module = "features";
-  def.version = 2;  // 2: keypoint selection by scale
+  def.version = 3;  // 2: keypoint selection by scale; 3: sift_octaves
   def.summary = "Detects and describes keypoints in every image (SIFT, RootSIFT, ORB, AKAZE)";
   def.params = {
       ParamSpec::Enum("type", "sift", {"sift", "rootsift", "orb", "akaze"}).Doc("detector and descriptor"),
@@ -133,6 +134,9 @@ pipeline::StageDef FeaturesStage() {
       ParamSpec::Enum("selection", "scale_spread", {"scale_spread", "scale", "response_spread"})
           .Doc("which to keep: largest scale first over a grid (default; the most repeatable), "
                "largest scale first (COLMAP's rule), or strongest response first over a grid"),
+      ParamSpec::Int("sift_octaves", 0).Range(0, 30)
+          .Doc("SIFT: keep the first N octaves from the upsampled one (COLMAP runs 4); 0 = all. "
+               "Fewer: better localised keypoints, fewer matches"),
       ParamSpec::Int("max_image_size", 3200).Range(16, 100000)
           .Doc("detect on a copy downscaled to this longest side; keypoints stay in original pixels"),
       ParamSpec::Int("max_memory_mb", 0).Min(0)

@@ -44,6 +44,12 @@ struct FeatureOptions {
   int max_features = 8192;     // how many to keep (see selection)
   int max_image_size = 3200;   // longest side for detection; larger images are downscaled
   FeatureSelection selection = FeatureSelection::kScaleSpread;
+  // SIFT/RootSIFT: keep only the first N octaves of the pyramid, counted from
+  // the upsampled one (COLMAP runs 4); 0 keeps all. Fewer octaves drop the
+  // coarse, poorly localised keypoints: on Herz-Jesu with K, 4 octaves gave
+  // a median centre error of 3.54 mm (all: 3.47), 3 gave 3.30 mm, at fewer
+  // verified inliers per pair (Sceaux: 622 and 543 against 653).
+  int sift_octaves = 0;
   Status Check() const;
 };
 
