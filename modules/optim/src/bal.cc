@@ -417,15 +417,7 @@ StatusOr<BundleAdjustmentReport> SolveBalProblem(
   ceres::Solver::Summary summary;
   ceres::Solve(so, &problem, &summary);
   if (callback.was_cancelled()) return Cancelled("BAL solve interrupted");
-  report.success = summary.IsSolutionUsable();
-  report.termination = summary.message;
-  report.initial_cost = summary.initial_cost;
-  report.final_cost = summary.final_cost;
-  // summary.iterations starts with the evaluation at the initial point.
-  report.iterations = summary.iterations.empty()
-                          ? 0
-                          : static_cast<int>(summary.iterations.size()) - 1;
-  report.time_s = summary.total_time_in_seconds;
+  internal::FillReport(summary, &report);
   report.final_rms_px = BalRmsPx(*p);
   spdlog::debug("BAL: cost {:.6e} -> {:.6e}, {} iterations, {:.3f} s, {}",
                 report.initial_cost, report.final_cost, report.iterations,

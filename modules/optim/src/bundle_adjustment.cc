@@ -559,15 +559,7 @@ StatusOr<BundleAdjustmentReport> BundleAdjust(
   if (callback.was_cancelled())
     return Cancelled("bundle adjustment interrupted");
 
-  report.success = summary.IsSolutionUsable();
-  report.termination = summary.message;
-  report.initial_cost = summary.initial_cost;
-  report.final_cost = summary.final_cost;
-  // summary.iterations starts with the evaluation at the initial point.
-  report.iterations = summary.iterations.empty()
-                          ? 0
-                          : static_cast<int>(summary.iterations.size()) - 1;
-  report.time_s = summary.total_time_in_seconds;
+  internal::FillReport(summary, &report);
 
   for (ImageId id : used_images) {
     if (options.refine_extrinsics && constant_poses.count(id) == 0) {

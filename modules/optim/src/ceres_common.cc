@@ -109,4 +109,15 @@ ceres::Solver::Options MakeSolverOptions(const BundleAdjustmentOptions& options,
   return o;
 }
 
+void FillReport(const ceres::Solver::Summary& summary, BundleAdjustmentReport* report) {
+  report->success = summary.IsSolutionUsable();
+  report->termination = summary.message;
+  report->initial_cost = summary.initial_cost;
+  report->final_cost = summary.final_cost;
+  // summary.iterations starts with the evaluation at the initial point.
+  report->iterations =
+      summary.iterations.empty() ? 0 : static_cast<int>(summary.iterations.size()) - 1;
+  report->time_s = summary.total_time_in_seconds;
+}
+
 }  // namespace percept::optim::internal

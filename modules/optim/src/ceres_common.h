@@ -52,4 +52,8 @@ ceres::Solver::Options MakeSolverOptions(const BundleAdjustmentOptions& options,
                                          int num_threads,
                                          ProgressCallback* callback);
 
+// Copies Ceres' outcome into the report: success, message, costs,
+// iterations (without the evaluation at the start) and time.
+void FillReport(const ceres::Solver::Summary& summary, BundleAdjustmentReport* report);
+
 }  // namespace percept::optim::internal
