@@ -5,6 +5,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "percept/core/camera.h"
 #include "percept/core/strings.h"
 
 namespace percept::app {
@@ -34,23 +35,14 @@ std::string ReconstructConfigYaml(const ReconstructArgs& args, std::string* erro
   camera << "{model: " << model << ", single: " << (args.single_camera ? "true" : "false");
   if (!args.intrinsics.empty()) {
     // fx, fy, cx, cy -> the model's parameter order.
-    const auto& k = args.intrinsics;
-    std::vector<double> params;
-    if (model == "PINHOLE") {
-      params = k;
-    } else if (model == "SIMPLE_PINHOLE") {
-      params = {0.5 * (k[0] + k[1]), k[2], k[3]};
-    } else if (model == "SIMPLE_RADIAL") {
-      params = {0.5 * (k[0] + k[1]), k[2], k[3], 0};
-    } else if (model == "RADIAL") {
-      params = {0.5 * (k[0] + k[1]), k[2], k[3], 0, 0};
-    } else if (model == "OPENCV") {
-      params = {k[0], k[1], k[2], k[3], 0, 0, 0, 0};
-    } else {
+    const auto id = CameraModelFromName(model);
+    if (!id) {
       *error = "--camera-model " + model +
                ": unknown (SIMPLE_PINHOLE, PINHOLE, SIMPLE_RADIAL, RADIAL or OPENCV)";
       return "";
     }
+    const auto& k = args.intrinsics;
+    const std::vector<double> params = CameraParamsFromPinhole(*id, k[0], k[1], k[2], k[3]);
     std::vector<std::string> p;
     for (double v : params) p.push_back(FormatDouble17(v));
     camera << ", params: [" << Join(p, ", ") << "]";

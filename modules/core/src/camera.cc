@@ -46,6 +46,19 @@ Status Camera::Check() const {
   return Status::Ok();
 }
 
+std::vector<double> CameraParamsFromPinhole(CameraModelId model, double fx, double fy,
+                                            double cx, double cy) {
+  const double f = 0.5 * (fx + fy);
+  switch (model) {
+    case CameraModelId::kSimplePinhole: return {f, cx, cy};
+    case CameraModelId::kPinhole: return {fx, fy, cx, cy};
+    case CameraModelId::kSimpleRadial: return {f, cx, cy, 0};
+    case CameraModelId::kRadial: return {f, cx, cy, 0, 0};
+    case CameraModelId::kOpenCV: return {fx, fy, cx, cy, 0, 0, 0, 0};
+  }
+  return {};
+}
+
 double Camera::MeanFocal() const {
   switch (model) {
     case CameraModelId::kPinhole:

@@ -133,13 +133,7 @@ Status Run(pipeline::StageContext& ctx) {
       }
     }
     const double cx = im.width / 2.0, cy = im.height / 2.0;
-    switch (model) {
-      case CameraModelId::kSimplePinhole: c.params = {f, cx, cy}; break;
-      case CameraModelId::kPinhole: c.params = {f, f, cx, cy}; break;
-      case CameraModelId::kSimpleRadial: c.params = {f, cx, cy, 0}; break;
-      case CameraModelId::kRadial: c.params = {f, cx, cy, 0, 0}; break;
-      case CameraModelId::kOpenCV: c.params = {f, f, cx, cy, 0, 0, 0, 0}; break;
-    }
+    c.params = CameraParamsFromPinhole(model, f, f, cx, cy);
     return ic;
   };
   if (single) {

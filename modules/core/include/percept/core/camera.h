@@ -213,6 +213,12 @@ void Unproject(CameraModelId model, const T* params, const T* pixel, T* ray) {
   ray[2] = T(1);
 }
 
+// The parameters of `model` for a pinhole with focal lengths fx, fy and
+// principal point cx, cy, without distortion. Single-focal models take the
+// mean of fx and fy.
+std::vector<double> CameraParamsFromPinhole(CameraModelId model, double fx, double fy,
+                                            double cx, double cy);
+
 struct Camera {
   CameraId id;
   CameraModelId model = CameraModelId::kPinhole;
