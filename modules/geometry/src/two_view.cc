@@ -215,26 +215,35 @@ void Gather(const Points2D& points, const std::vector<size_t>& indices,
   for (size_t i = 0; i < indices.size(); ++i) (*out)[i] = points[indices[i]];
 }
 
+// Hartley-normalises both point sets (T1, T2) and stacks one epipolar
+// constraint row per correspondence, scaled by its weight when given. False
+// for mismatched sizes, fewer than min_points, non-finite or coincident
+// points.
+bool NormalizedEpipolarSystem(const Points2D& x1, const Points2D& x2, size_t min_points,
+                              const std::vector<double>* weights, Eigen::Matrix3d* T1,
+                              Eigen::Matrix3d* T2, RowsX9* A) {
+  if (x1.size() != x2.size() || x1.size() < min_points || !AllFinite(x1) || !AllFinite(x2))
+    return false;
+  if (!NormalizationTransform(x1, T1) || !NormalizationTransform(x2, T2)) return false;
+  const Eigen::Index n = static_cast<Eigen::Index>(x1.size());
+  A->resize(n, 9);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const size_t k = static_cast<size_t>(i);
+    EpipolarRow(ApplyNormalization(*T1, x1[k]), ApplyNormalization(*T2, x2[k]), A, i);
+    if (weights) A->row(i) *= (*weights)[k];
+  }
+  return true;
+}
+
 // Normalized 8-point with optional per-correspondence weights on the
 // algebraic residuals x2^T F x1 (the residual is the same in normalized and
 // original coordinates, up to one global scale).
 bool WeightedEightPoint(const Points2D& x1, const Points2D& x2,
                         const std::vector<double>* weights,
                         Eigen::Matrix3d* F) {
-  if (x1.size() != x2.size() || x1.size() < 8 || !AllFinite(x1) ||
-      !AllFinite(x2))
-    return false;
   Eigen::Matrix3d T1, T2;
-  if (!NormalizationTransform(x1, &T1) || !NormalizationTransform(x2, &T2))
-    return false;
-  const Eigen::Index n = static_cast<Eigen::Index>(x1.size());
-  RowsX9 A(n, 9);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const size_t k = static_cast<size_t>(i);
-    EpipolarRow(ApplyNormalization(T1, x1[k]), ApplyNormalization(T2, x2[k]),
-                &A, i);
-    if (weights) A.row(i) *= (*weights)[k];
-  }
+  RowsX9 A;
+  if (!NormalizedEpipolarSystem(x1, x2, 8, weights, &T1, &T2, &A)) return false;
   Vector9 f;
   if (!SolveNullVector(A, &f)) return false;
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(
@@ -738,19 +747,9 @@ std::string FormatValue(double v) {
 std::vector<Eigen::Matrix3d> FundamentalSevenPoint(const Points2D& x1,
                                                    const Points2D& x2) {
   std::vector<Eigen::Matrix3d> solutions;
-  if (x1.size() != x2.size() || x1.size() < 7 || !AllFinite(x1) ||
-      !AllFinite(x2))
-    return solutions;
   Eigen::Matrix3d T1, T2;
-  if (!NormalizationTransform(x1, &T1) || !NormalizationTransform(x2, &T2))
-    return solutions;
-  const Eigen::Index n = static_cast<Eigen::Index>(x1.size());
-  RowsX9 A(n, 9);
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const size_t k = static_cast<size_t>(i);
-    EpipolarRow(ApplyNormalization(T1, x1[k]), ApplyNormalization(T2, x2[k]),
-                &A, i);
-  }
+  RowsX9 A;
+  if (!NormalizedEpipolarSystem(x1, x2, 7, nullptr, &T1, &T2, &A)) return solutions;
   const Eigen::JacobiSVD<RowsX9> svd(A, Eigen::ComputeFullV);
   const auto& s = svd.singularValues();
   if (!(s(6) > kRankTolerance * s(0))) return solutions;  // null space > 2
