@@ -2,6 +2,7 @@
 // with the camera centres. Published as WORKSPACE/sparse/0 and
 // WORKSPACE/points.ply (the well-known outputs scripts rely on); the mapper's
 // further models, when given, as WORKSPACE/sparse/1, sparse/2, ...
+#include <algorithm>
 #include <filesystem>
 
 #include <spdlog/spdlog.h>
@@ -40,32 +41,41 @@ PointSet PointsWithCameras(const Reconstruction& rec, bool cameras) {
   return ps;
 }
 
+// Writes `rec` into `dir` in each COLMAP format listed; false when the list
+// has none.
+StatusOr<bool> WriteColmapFormats(const Reconstruction& rec,
+                                  const std::vector<std::string>& formats,
+                                  const std::string& dir) {
+  bool any = false;
+  for (const std::string& format : formats) {
+    if (format != "colmap_text" && format != "colmap_bin") continue;
+    PERCEPT_RETURN_IF_ERROR(WriteColmapModel(
+        rec, dir, format == "colmap_text" ? ColmapFormat::kText : ColmapFormat::kBinary));
+    any = true;
+  }
+  return any;
+}
+
 Status Run(pipeline::StageContext& ctx) {
   const json& p = ctx.params();
   PERCEPT_ASSIGN_OR_RETURN(Reconstruction rec,
                            ReadColmapModel(ctx.InputPath("reconstruction"), ColmapFormat::kBinary));
   const std::string out = ctx.output_dir();
-  bool model = false;
-  for (const std::string& format : p["formats"].get<std::vector<std::string>>()) {
+  const auto formats = p["formats"].get<std::vector<std::string>>();
+  PERCEPT_RETURN_IF_ERROR(ctx.Tick());
+  PERCEPT_ASSIGN_OR_RETURN(const bool model, WriteColmapFormats(rec, formats, out + "/sparse/0"));
+  if (std::find(formats.begin(), formats.end(), "ply") != formats.end()) {
     PERCEPT_RETURN_IF_ERROR(ctx.Tick());
-    if (format == "colmap_text") {
-      PERCEPT_RETURN_IF_ERROR(WriteColmapModel(rec, out + "/sparse/0", ColmapFormat::kText));
-      model = true;
-    } else if (format == "colmap_bin") {
-      PERCEPT_RETURN_IF_ERROR(WriteColmapModel(rec, out + "/sparse/0", ColmapFormat::kBinary));
-      model = true;
-    } else if (format == "ply") {
-      const bool cams = p["ply_cameras"];
-      std::vector<std::string> comments;
-      if (cams) {
-        comments.push_back("percept: the last " + std::to_string(rec.images().size()) +
-                           " vertices are camera centres (magenta)");
-      }
-      PERCEPT_RETURN_IF_ERROR(WriteFileAtomic(
-          out + "/points.ply",
-          PointSetToPly(PointsWithCameras(rec, cams), p["ply_format"] == "binary", comments)));
-      ctx.Publish("points.ply", "points.ply");
+    const bool cams = p["ply_cameras"];
+    std::vector<std::string> comments;
+    if (cams) {
+      comments.push_back("percept: the last " + std::to_string(rec.images().size()) +
+                         " vertices are camera centres (magenta)");
     }
+    PERCEPT_RETURN_IF_ERROR(WriteFileAtomic(
+        out + "/points.ply",
+        PointSetToPly(PointsWithCameras(rec, cams), p["ply_format"] == "binary", comments)));
+    ctx.Publish("points.ply", "points.ply");
   }
   if (model) ctx.Publish("sparse/0", "sparse/0");
   // Further models of the mapper (models/1, models/2, ...) as sparse/1, ...
@@ -78,13 +88,7 @@ Status Run(pipeline::StageContext& ctx) {
       PERCEPT_RETURN_IF_ERROR(ctx.Tick());
       PERCEPT_ASSIGN_OR_RETURN(Reconstruction other, ReadColmapModel(src, ColmapFormat::kBinary));
       const std::string rel = "sparse/" + std::to_string(m);
-      for (const std::string& format : p["formats"].get<std::vector<std::string>>()) {
-        if (format == "colmap_text" || format == "colmap_bin") {
-          PERCEPT_RETURN_IF_ERROR(WriteColmapModel(
-              other, out + "/" + rel,
-              format == "colmap_text" ? ColmapFormat::kText : ColmapFormat::kBinary));
-        }
-      }
+      PERCEPT_RETURN_IF_ERROR(WriteColmapFormats(other, formats, out + "/" + rel).status());
       ctx.Publish(rel, rel);
       ++extra;
     }
