@@ -4,10 +4,7 @@
 #include "percept/sfm/mapper.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
-#include <map>
-#include <numeric>
 #include <set>
 #include <unordered_map>
 #include <unordered_set>
@@ -50,8 +47,6 @@ Status MapperOptions::Check() const {
 namespace {
 
 using geometry::TwoViewConfig;
-
-constexpr double kPi = 3.14159265358979323846;
 
 Eigen::Matrix3d CalibrationMatrix(const Camera& camera) {
   double fx = 0, fy = 0, cx = 0, cy = 0;

@@ -171,7 +171,10 @@ Status Run(pipeline::StageContext& ctx) {
   mt["global_ba"] = s.global_ba;
   mt["ba_time_s"] = s.ba_time_s;
   mt["init_pairs_tried"] = s.init_pairs_tried;
+  mt["registrations_tried"] = s.registrations_tried;
   mt["registrations_failed"] = s.registrations_failed;
+  mt["points_filtered"] = s.points_filtered;
+  mt["observations_filtered"] = s.observations_filtered;
   spdlog::info("sfm: {} of {} images registered in {} model(s); largest: {} images, {} points, "
                "mean track {:.2f}, mean error {:.3f} px",
                registered, input.images.size(), result.models.size(), best.images().size(),
