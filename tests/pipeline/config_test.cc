@@ -69,7 +69,7 @@ TEST_F(ConfigTest, MissingInputIsAnError) {
   const auto m = Messages(r);
   ASSERT_EQ(m.size(), 1u);
   EXPECT_EQ(m[0], "configs/x.yaml:3:5: stage 'upper' needs a 'text' input, but no earlier stage "
-                  "produces one; stages that do: cancel, emit, fail, upper");
+                  "produces one; stages that do: cancel, emit, fail, join, upper");
 }
 
 TEST_F(ConfigTest, IdsAndInputs) {
@@ -85,6 +85,21 @@ TEST_F(ConfigTest, IdsAndInputs) {
   LoadResult bad_id = Load("version: 1\nstages:\n  - emit: {id: 'a b'}\n");
   ASSERT_EQ(bad_id.errors.size(), 1u);
   EXPECT_NE(bad_id.errors[0].message.find("letters, digits"), std::string::npos);
+}
+
+TEST_F(ConfigTest, InputNamedByAParameter) {
+  LoadResult ok = Load(
+      "version: 1\nstages:\n  - emit: {id: a}\n  - emit: {id: b, text: x}\n  - join: {second: a}\n");
+  ASSERT_TRUE(ok.ok()) << ::testing::PrintToString(Messages(ok));
+  const auto typo = Messages(Load("version: 1\nstages:\n  - emit: {id: ab}\n  - join: {second: abc}\n"));
+  ASSERT_EQ(typo.size(), 1u) << ::testing::PrintToString(typo);
+  EXPECT_EQ(typo[0], "configs/x.yaml:4:20: key 'second' in stage 'join': 'abc' is not the id of an "
+                     "earlier entry; did you mean 'ab'?");
+  // A later entry is not an input.
+  const auto later = Messages(Load("version: 1\nstages:\n  - emit: {id: a}\n  - join: {second: b}\n"
+                                   "  - emit: {id: b}\n"));
+  ASSERT_EQ(later.size(), 1u) << ::testing::PrintToString(later);
+  EXPECT_NE(later[0].find("'b' is not the id of an earlier entry"), std::string::npos);
 }
 
 TEST_F(ConfigTest, TopLevelChecks) {

@@ -75,6 +75,21 @@ TEST_F(RunnerTest, RunsThenCachesThenInvalidates) {
   EXPECT_EQ(*ReadFile(ws_ + "/final.txt"), "ABABAB");
 }
 
+TEST_F(RunnerTest, InputNamedByAParameter) {
+  const std::string stages =
+      "  - emit: {id: a, text: first}\n  - emit: {id: b, text: second}\n  - join: {second: a}\n";
+  RunReport r = RunPipeline(Config(stages), registry_, {});
+  ASSERT_TRUE(r.status.ok()) << r.status.message();
+  // The unnamed input is the latest text (b); `second` names a.
+  EXPECT_EQ(*ReadFile(ws_ + "/join/text.txt"), "secondfirst");
+  // Changing the named entry's output invalidates the join.
+  RunReport r2 = RunPipeline(
+      Config("  - emit: {id: a, text: 1st}\n  - emit: {id: b, text: second}\n  - join: {second: a}\n"),
+      registry_, {});
+  EXPECT_EQ(Statuses(r2), (V{"ran", "cached", "ran"}));
+  EXPECT_EQ(*ReadFile(ws_ + "/join/text.txt"), "second1st");
+}
+
 TEST_F(RunnerTest, ForceFromAndOnly) {
   const std::string stages = "  - emit: {id: a}\n  - emit: {id: b, text: x}\n  - upper: {input: a}\n";
   ASSERT_TRUE(RunPipeline(Config(stages), registry_, {}).status.ok());

@@ -21,7 +21,7 @@ inline int& RunCount(const std::string& type) {
 
 // "emit": writes text.txt = params.text; produces kind "text".
 // "upper": reads the text input, writes it upper-cased; produces "text".
-// "fail": always fails. "cancel": requests cancellation midway.
+// "join": see below. "fail": always fails. "cancel": requests cancellation midway.
 inline StageRegistry TestRegistry() {
   StageRegistry r;
   StageDef emit;
@@ -60,6 +60,25 @@ inline StageRegistry TestRegistry() {
     return Status::Ok();
   };
   (void)r.Register(upper);
+
+  // "join": the latest text (or `input:`), then the text of the entry named
+  // by `second`: two inputs of one kind.
+  StageDef join;
+  join.type = "join";
+  join.module = "test";
+  join.summary = "concatenates two texts";
+  join.params = {ParamSpec::String("second", "").Doc("entry whose text comes second")};
+  join.inputs = {{"text", true, "the first text"},
+                 {"text", true, "the second text", "second", "second"}};
+  join.outputs = {{"text", "text.txt"}};
+  join.run = [](StageContext& ctx) {
+    PERCEPT_ASSIGN_OR_RETURN(std::string a, ReadFile(ctx.InputPath("text")));
+    PERCEPT_ASSIGN_OR_RETURN(std::string b, ReadFile(ctx.InputPath("second")));
+    PERCEPT_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir() + "/text.txt", a + b));
+    ctx.AddOutput("text", "text.txt");
+    return Status::Ok();
+  };
+  (void)r.Register(join);
 
   StageDef fail;
   fail.type = "fail";

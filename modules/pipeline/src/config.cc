@@ -652,17 +652,37 @@ LoadResult LoadConfigFromString(const std::string& text, const std::string& path
     }
     // Inputs must be produced by an earlier entry.
     for (const InputSpec& in : def->inputs) {
-      if (!in.required) continue;
+      // An input chosen by a parameter must name an earlier entry.
+      const bool named = !in.entry_param.empty() && entry.params.contains(in.entry_param) &&
+                         entry.params[in.entry_param].is_string() &&
+                         !entry.params[in.entry_param].get<std::string>().empty();
+      if (named) {
+        const std::string id = entry.params[in.entry_param].get<std::string>();
+        std::vector<std::string> earlier;
+        for (size_t j = 0; j < i; ++j) earlier.push_back(entries[j].id);
+        if (std::find(earlier.begin(), earlier.end(), id) == earlier.end()) {
+          std::string msg = "key '" + in.entry_param + "' in " + label + ": '" + id +
+                            "' is not the id of an earlier entry";
+          const std::string near = ClosestMatch(id, earlier);
+          if (!near.empty()) msg += "; did you mean '" + near + "'?";
+          v.Error(v.ValuePos(in.entry_param), msg);
+          continue;
+        }
+      }
+      if (!in.required && !named) continue;
       bool found = false;
       for (size_t j = 0; j < i && !found; ++j) {
         const StageDef* other = registry.Find(entries[j].type);
         if (other == nullptr) continue;
-        if (!entry.input_ids.empty() &&
-            std::find(entry.input_ids.begin(), entry.input_ids.end(), entries[j].id) ==
-                entry.input_ids.end()) {
-          continue;
-        }
+        if (!MayFeed(in, entry.params, entry.input_ids, entries[j].id)) continue;
         for (const OutputSpec& out : other->outputs) found |= out.kind == in.kind;
+      }
+      if (!found && named) {
+        v.Error(v.ValuePos(in.entry_param),
+                "key '" + in.entry_param + "' in " + label + ": entry '" +
+                    entry.params[in.entry_param].get<std::string>() + "' produces no '" +
+                    in.kind + "'");
+        continue;
       }
       if (!found) {
         std::vector<std::string> producers;

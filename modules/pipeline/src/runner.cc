@@ -310,11 +310,7 @@ RunReport RunPipeline(const PipelineConfig& config, const StageRegistry& registr
       std::string missing_from;
       for (size_t j = i; j-- > 0 && found == nullptr;) {
         const StageEntry& other = config.stages[j];
-        if (!entry.input_ids.empty() &&
-            std::find(entry.input_ids.begin(), entry.input_ids.end(), other.id) ==
-                entry.input_ids.end()) {
-          continue;
-        }
+        if (!MayFeed(in, entry.params, entry.input_ids, other.id)) continue;
         const StageDef* odef = registry.Find(other.type);
         bool declares = false;
         for (const OutputSpec& o : odef->outputs) declares |= o.kind == in.kind;
@@ -325,7 +321,7 @@ RunReport RunPipeline(const PipelineConfig& config, const StageRegistry& registr
         if (found == nullptr && missing_from.empty()) missing_from = other.id;
       }
       if (found != nullptr) {
-        inputs[in.kind] = *found;
+        inputs[in.slot()] = *found;
       } else if (in.required) {
         rec.status = "failed";
         rec.error = "stage '" + entry.id + "' needs the '" + in.kind + "' output of '" +

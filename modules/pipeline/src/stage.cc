@@ -1,5 +1,6 @@
 #include "percept/pipeline/stage.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdlib>
 #include <filesystem>
@@ -26,13 +27,23 @@ StageContext::StageContext(std::string entry_id, const StageDef* def, nlohmann::
   if (const char* d = std::getenv("PERCEPT_TEST_TICK_DELAY_MS")) tick_delay_ms_ = std::atoi(d);
 }
 
-const Artifact* StageContext::Input(const std::string& kind) const {
-  auto it = inputs_.find(kind);
+bool MayFeed(const InputSpec& in, const nlohmann::json& params,
+             const std::vector<std::string>& input_ids, const std::string& candidate_id) {
+  if (!in.entry_param.empty() && params.contains(in.entry_param) &&
+      params[in.entry_param].is_string() && !params[in.entry_param].get<std::string>().empty()) {
+    return params[in.entry_param].get<std::string>() == candidate_id;
+  }
+  return input_ids.empty() ||
+         std::find(input_ids.begin(), input_ids.end(), candidate_id) != input_ids.end();
+}
+
+const Artifact* StageContext::Input(const std::string& slot) const {
+  auto it = inputs_.find(slot);
   return it == inputs_.end() ? nullptr : &it->second;
 }
 
-std::string StageContext::InputPath(const std::string& kind) const {
-  const Artifact* a = Input(kind);
+std::string StageContext::InputPath(const std::string& slot) const {
+  const Artifact* a = Input(slot);
   return a == nullptr ? std::string() : workspace_ + "/" + a->path;
 }
 
@@ -97,6 +108,25 @@ Status StageRegistry::Register(StageDef def) {
   if (def.type.empty() || !def.run) return Internal("stage definition needs a type and a run function");
   if (defs_.count(def.type)) return Internal("stage '" + def.type + "' registered twice");
   PERCEPT_RETURN_IF_ERROR(CheckSpecs("stage " + def.type, def.params));
+  for (size_t i = 0; i < def.inputs.size(); ++i) {
+    const InputSpec& in = def.inputs[i];
+    for (size_t j = 0; j < i; ++j) {
+      if (def.inputs[j].slot() == in.slot()) {
+        return Internal("stage '" + def.type + "': two inputs named '" + in.slot() +
+                        "'; give them distinct InputSpec::name");
+      }
+    }
+    if (in.entry_param.empty()) continue;
+    bool declared = false;
+    for (const ParamSpec& p : def.params) {
+      declared |= p.name == in.entry_param && p.type == ParamType::kString;
+    }
+    if (!declared) {
+      return Internal("stage '" + def.type + "': input '" + in.slot() +
+                      "' is chosen by parameter '" + in.entry_param +
+                      "', which is not a declared string parameter");
+    }
+  }
   defs_.emplace(def.type, std::move(def));
   return Status::Ok();
 }
@@ -112,6 +142,19 @@ std::vector<std::string> StageRegistry::Types() const {
   return out;
 }
 
+namespace {
+
+// "cloud", "cloud (optional)", "cloud as target (entry named by `target`)".
+std::string InputLabel(const InputSpec& in, const std::string& quote = "") {
+  std::string s = quote + in.kind + quote;
+  if (!in.name.empty()) s += " as " + in.name;
+  if (!in.entry_param.empty()) s += " (entry named by " + quote + in.entry_param + quote + ")";
+  if (!in.required) s += " (optional)";
+  return s;
+}
+
+}  // namespace
+
 std::string StagesMarkdown(const StageRegistry& registry) {
   std::ostringstream os;
   os << "# Stages\n\n"
@@ -121,7 +164,7 @@ std::string StagesMarkdown(const StageRegistry& registry) {
   os << "| stage | module | consumes | produces | summary |\n|---|---|---|---|---|\n";
   for (const auto& [type, def] : registry.defs()) {
     std::vector<std::string> in, out;
-    for (const auto& i : def.inputs) in.push_back(i.kind + (i.required ? "" : " (optional)"));
+    for (const auto& i : def.inputs) in.push_back(InputLabel(i));
     for (const auto& o : def.outputs) out.push_back(o.kind);
     os << "| [`" << type << "`](#" << type << ") | " << def.module << " | "
        << (in.empty() ? "—" : Join(in, ", ")) << " | " << (out.empty() ? "—" : Join(out, ", "))
@@ -133,7 +176,7 @@ std::string StagesMarkdown(const StageRegistry& registry) {
     if (!def.inputs.empty()) {
       os << "Inputs:\n";
       for (const auto& i : def.inputs) {
-        os << "- `" << i.kind << "`" << (i.required ? "" : " (optional)") << ": " << i.doc << "\n";
+        os << "- " << InputLabel(i, "`") << ": " << i.doc << "\n";
       }
       os << "\n";
     }
@@ -157,7 +200,7 @@ std::string StageHelp(const StageDef& def) {
   os << def.type << " — " << def.summary << "\n  module " << def.module << ", version "
      << def.version << "\n";
   for (const auto& i : def.inputs) {
-    os << "  consumes " << i.kind << (i.required ? "" : " (optional)") << ": " << i.doc << "\n";
+    os << "  consumes " << InputLabel(i) << ": " << i.doc << "\n";
   }
   for (const auto& o : def.outputs) os << "  produces " << o.kind << ": " << o.doc << "\n";
   os << "parameters:\n";

@@ -29,7 +29,22 @@ struct InputSpec {
   std::string kind;
   bool required = true;
   std::string doc;
+  // The name the stage reads the input by (StageContext::Input); empty: the
+  // kind. Two inputs of one kind (register's source and target clouds) need
+  // distinct names.
+  std::string name;
+  // A string parameter of the stage whose value, when not empty, is the id of
+  // the earlier entry that feeds this input (`register: {target: ref}`); it
+  // takes precedence over `input:` for this input.
+  std::string entry_param;
+
+  const std::string& slot() const { return name.empty() ? kind : name; }
 };
+
+// Whether the entry `candidate_id` may feed input `in` of an entry whose
+// `input:` list is `input_ids` and whose validated parameters are `params`.
+bool MayFeed(const InputSpec& in, const nlohmann::json& params,
+             const std::vector<std::string>& input_ids, const std::string& candidate_id);
 
 struct OutputSpec {
   std::string kind;
@@ -67,10 +82,11 @@ class StageContext {
   int threads() const { return threads_; }
   uint64_t seed() const { return seed_; }
 
-  // The artifact feeding input `kind`, or nullptr (optional inputs).
-  const Artifact* Input(const std::string& kind) const;
+  // The artifact feeding the input named `slot` (InputSpec::slot(): its name,
+  // else its kind), or nullptr (optional inputs).
+  const Artifact* Input(const std::string& slot) const;
   // Absolute path of an input artifact.
-  std::string InputPath(const std::string& kind) const;
+  std::string InputPath(const std::string& slot) const;
 
   // The folder this stage writes into. The runner moves it into the
   // workspace only when the stage returns OK.
