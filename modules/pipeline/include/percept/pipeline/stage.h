@@ -26,6 +26,15 @@ struct Artifact {
 };
 
 struct InputSpec {
+  InputSpec() = default;
+  InputSpec(std::string kind_, bool required_, std::string doc_, std::string name_ = "",
+            std::string entry_param_ = "")
+      : kind(std::move(kind_)),
+        required(required_),
+        doc(std::move(doc_)),
+        name(std::move(name_)),
+        entry_param(std::move(entry_param_)) {}
+
   std::string kind;
   bool required = true;
   std::string doc;
