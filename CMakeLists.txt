@@ -32,6 +32,7 @@ include(UseOctoMap)
 include(UseFLANN)
 include(UseExif)
 include(UseBZip2)
+include(UseAssimp)
 
 option(PERCEPT_BUILD_TESTS "Build the tests" ON)
 
@@ -52,6 +53,7 @@ add_subdirectory(modules/optim)
 add_subdirectory(modules/features)
 add_subdirectory(modules/pipeline)
 add_subdirectory(modules/sfm)
+add_subdirectory(modules/cloud)
 add_subdirectory(apps/percept)
 
 if(PERCEPT_BUILD_TESTS)

@@ -1,0 +1,104 @@
+// Segmentation: RANSAC planes (ours, in the geometry module's RANSAC engine),
+// Euclidean clusters, and the "TableTop" recipe (dominant plane, then
+// Euclidean clusters of what lies above it, inside the table's outline; the
+// table is the plane's inliers without the small pieces, under 2% of the
+// largest, that lie apart from it).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "percept/core/point_set.h"
+#include "percept/core/status.h"
+
+namespace percept::cloud {
+
+// The plane n . p + d = 0 with |n| = 1, in the PointSet's local frame
+// (positions relative to its origin).
+struct Plane {
+  Eigen::Vector3d normal = Eigen::Vector3d::UnitZ();
+  double d = 0;
+  double SignedDistance(const Eigen::Vector3d& p) const { return normal.dot(p) + d; }
+};
+
+// Least-squares plane through `indices` of `points` (all when empty): the
+// normal is the eigenvector of the smallest eigenvalue of the scatter matrix
+// and d = -n . centroid. FailedPrecondition for fewer than 3 points or
+// collinear points. *rms (optional) receives the RMS point-plane distance.
+StatusOr<Plane> FitPlane(const Eigen::Matrix3Xd& points, const std::vector<int>& indices = {},
+                         double* rms = nullptr);
+
+struct PlaneRansacOptions {
+  double distance = 0.01;  // inlier threshold (metres, > 0)
+  int max_iterations = 1000;
+  double confidence = 0.999;
+  uint64_t seed = 0;
+  Status Check() const;
+};
+
+struct PlaneFit {
+  Plane plane;            // refit by least squares on the inliers
+  std::vector<int> inliers;  // indices into the PointSet
+  double rms = 0;         // of the inliers
+  size_t trials = 0;
+};
+
+// The plane with the most support among `candidates` (all points when
+// empty). FailedPrecondition when fewer than 3 finite points are given or no
+// plane is found.
+StatusOr<PlaneFit> RansacPlane(const PointSet& points, const PlaneRansacOptions& options,
+                               const std::vector<int>& candidates = {});
+
+// Up to `max_planes` planes, each the largest RANSAC plane of what the
+// previous ones left; stops when a plane would have fewer than `min_inliers`.
+StatusOr<std::vector<PlaneFit>> ExtractPlanes(const PointSet& points,
+                                              const PlaneRansacOptions& options, int max_planes,
+                                              size_t min_inliers);
+
+struct ClusterOptions {
+  double tolerance = 0.02;  // points closer than this join a cluster (metres, > 0)
+  size_t min_size = 100;    // smaller clusters are dropped
+  size_t max_size = 0;      // larger ones too (0: no limit)
+  Status Check() const;
+};
+
+// Connected components under the distance `tolerance` among `candidates`
+// (all finite points when empty), largest first; each sorted by index.
+StatusOr<std::vector<std::vector<int>>> EuclideanClusters(const PointSet& points,
+                                                          const ClusterOptions& options,
+                                                          const std::vector<int>& candidates = {});
+
+struct TableTopOptions {
+  PlaneRansacOptions plane;  // the table
+  ClusterOptions clusters;   // the objects on it
+  // Object points lie between these heights above the plane (metres), on the
+  // side of the plane facing the viewpoint.
+  double min_height = 0.01;
+  double max_height = 1.0;
+  Eigen::Vector3d viewpoint = Eigen::Vector3d::Zero();  // world coordinates
+  // Keep only points whose projection falls inside the table's convex
+  // outline (PCL's polygonal prism), so that walls and floor beyond the
+  // table are not taken for objects.
+  bool inside_table_only = true;
+  // Pieces of the plane's inliers apart by more than about this (metres:
+  // their cells of this size on the plane do not touch) are separate pieces
+  // (shadows of objects split a table into pieces closer than this); pieces
+  // under 2% of the largest are not the table.
+  double table_gap = 0.05;
+  Status Check() const;
+};
+
+struct Segmentation {
+  // Per point: 0 unassigned (background, outliers, too-small clusters),
+  // 1 the table plane, 2.. the objects, largest first.
+  Eigen::VectorXi labels;
+  Plane table;
+  size_t table_points = 0;
+  std::vector<std::vector<int>> objects;  // point indices, objects[k] has label k + 2
+};
+
+StatusOr<Segmentation> TableTop(const PointSet& points, const TableTopOptions& options);
+
+}  // namespace percept::cloud

@@ -1,0 +1,171 @@
+#include "percept/cloud/segment.h"
+
+#include <cmath>
+#include <map>
+#include <random>
+
+#include <gtest/gtest.h>
+
+namespace percept::cloud {
+namespace {
+
+// A 1 m x 1 m table at z = 0 seen from above (viewpoint at z = 2), with
+// three boxes standing on it, 2 mm noise, and a wall beyond the table edge.
+struct Scene {
+  PointSet points;
+  std::vector<int> truth;  // 0 wall, 1 table, 2.. box k
+};
+
+Scene MakeScene(uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 0.002);
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<int> truth;
+  auto add = [&](const Eigen::Vector3d& p, int label) {
+    pts.push_back(p + Eigen::Vector3d(noise(rng), noise(rng), noise(rng)));
+    truth.push_back(label);
+  };
+  for (int i = 0; i < 20000; ++i) add({u(rng) - 0.5, u(rng) - 0.5, 0}, 1);
+  // Boxes: centre (x, y), half size, height. Tops and two sides sampled.
+  const double boxes[3][4] = {{-0.25, -0.2, 0.05, 0.10}, {0.2, 0.15, 0.07, 0.2}, {0.1, -0.3, 0.04, 0.06}};
+  for (int b = 0; b < 3; ++b) {
+    const double cx = boxes[b][0], cy = boxes[b][1], h = boxes[b][2], z = boxes[b][3];
+    for (int i = 0; i < 1500; ++i) {
+      const double a = (2 * u(rng) - 1) * h, c = (2 * u(rng) - 1) * h;
+      add({cx + a, cy + c, z}, b + 2);                // top
+      add({cx + h, cy + a, 0.015 + u(rng) * (z - 0.015)}, b + 2);  // a side
+      add({cx + a, cy - h, 0.015 + u(rng) * (z - 0.015)}, b + 2);  // another side
+    }
+  }
+  // A wall 0.3 m beyond the table, standing up: not on the table.
+  for (int i = 0; i < 3000; ++i) add({0.8, u(rng) - 0.5, u(rng) * 0.8}, 0);
+  Scene s;
+  s.points.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
+  for (size_t i = 0; i < pts.size(); ++i) s.points.positions.col(static_cast<Eigen::Index>(i)) = pts[i];
+  s.truth = truth;
+  return s;
+}
+
+TEST(SegmentTest, FitPlaneIsTheClosedForm) {
+  // Points on 0.6 x - 0.8 z + 0.5 = 0 (unit normal).
+  Eigen::Matrix3Xd p(3, 50);
+  std::mt19937_64 rng(1);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int i = 0; i < 50; ++i) {
+    const double x = u(rng), y = u(rng);
+    p.col(i) << x, y, (0.6 * x + 0.5) / 0.8;
+  }
+  double rms = -1;
+  StatusOr<Plane> plane = FitPlane(p, {}, &rms);
+  ASSERT_TRUE(plane.ok()) << plane.status().message();
+  const double sign = plane->normal.x() > 0 ? 1 : -1;
+  EXPECT_NEAR(sign * plane->normal.x(), 0.6, 1e-12);
+  EXPECT_NEAR(sign * plane->normal.z(), -0.8, 1e-12);
+  EXPECT_NEAR(sign * plane->d, 0.5, 1e-12);
+  EXPECT_LT(rms, 1e-12);
+  Eigen::Matrix3Xd line(3, 3);
+  line << 0, 1, 2, 0, 1, 2, 0, 1, 2;
+  EXPECT_EQ(FitPlane(line).status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ(FitPlane(line.leftCols(2)).status().code(), StatusCode::kFailedPrecondition);
+}
+
+TEST(SegmentTest, RansacPlaneFindsTheTableUnderClutter) {
+  const Scene s = MakeScene(2);
+  PlaneRansacOptions o;
+  o.distance = 0.008;
+  StatusOr<PlaneFit> fit = RansacPlane(s.points, o);
+  ASSERT_TRUE(fit.ok()) << fit.status().message();
+  EXPECT_GT(std::abs(fit->plane.normal.z()), 0.9999);
+  EXPECT_LT(std::abs(fit->plane.d), 0.001);
+  size_t table_in = 0;
+  for (int i : fit->inliers) table_in += s.truth[static_cast<size_t>(i)] == 1;
+  EXPECT_GT(table_in, 19900u);                     // 3 sigma of the 2 mm noise: nearly all
+  EXPECT_LT(fit->inliers.size() - table_in, 200u);  // few box or wall points
+  // Same seed, same answer.
+  StatusOr<PlaneFit> again = RansacPlane(s.points, o);
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->inliers, fit->inliers);
+}
+
+TEST(SegmentTest, TableTopSeparatesEachObject) {
+  const Scene s = MakeScene(3);
+  TableTopOptions o;
+  o.plane.distance = 0.008;
+  o.clusters.tolerance = 0.02;
+  o.min_height = 0.01;
+  o.viewpoint = Eigen::Vector3d(0, 0, 2);
+  StatusOr<Segmentation> seg = TableTop(s.points, o);
+  ASSERT_TRUE(seg.ok()) << seg.status().message();
+  ASSERT_EQ(seg->objects.size(), 3u);  // the wall lies outside the table: not an object
+  EXPECT_GT(seg->table.normal.z(), 0.999);  // faces the viewpoint
+  // Each segment is one box, nearly all of it.
+  for (const auto& obj : seg->objects) {
+    std::map<int, size_t> votes;
+    for (int i : obj) ++votes[s.truth[static_cast<size_t>(i)]];
+    ASSERT_EQ(votes.size(), 1u) << "a segment mixes objects";
+    const int box = votes.begin()->first;
+    EXPECT_GE(box, 2);
+    const size_t truth_size = static_cast<size_t>(std::count(s.truth.begin(), s.truth.end(), box));
+    EXPECT_GT(obj.size(), truth_size * 9 / 10) << "box " << box;
+  }
+  EXPECT_EQ(seg->labels.size(), static_cast<Eigen::Index>(s.points.size()));
+  // The foot of the wall lies in the table's plane but is not the table.
+  for (Eigen::Index i = 0; i < seg->labels.size(); ++i) {
+    if (s.truth[static_cast<size_t>(i)] == 0) {
+      EXPECT_NE(seg->labels(i), 1) << i;
+    }
+  }
+  // Without the outline test the wall becomes an object too.
+  o.inside_table_only = false;
+  StatusOr<Segmentation> loose = TableTop(s.points, o);
+  ASSERT_TRUE(loose.ok());
+  EXPECT_EQ(loose->objects.size(), 4u);
+}
+
+TEST(SegmentTest, EuclideanClustersHonourSizeLimits) {
+  PointSet p;
+  p.positions.resize(3, 30);
+  for (int i = 0; i < 10; ++i) p.positions.col(i) << i * 0.01, 0, 0;          // 10 in a row
+  for (int i = 0; i < 20; ++i) p.positions.col(10 + i) << 5 + i * 0.01, 0, 0;  // 20 in a row
+  ClusterOptions o;
+  o.tolerance = 0.015;
+  o.min_size = 5;
+  StatusOr<std::vector<std::vector<int>>> c = EuclideanClusters(p, o);
+  ASSERT_TRUE(c.ok());
+  ASSERT_EQ(c->size(), 2u);
+  EXPECT_EQ((*c)[0].size(), 20u);  // largest first
+  EXPECT_EQ((*c)[1].size(), 10u);
+  o.max_size = 15;
+  c = EuclideanClusters(p, o);
+  ASSERT_TRUE(c.ok());
+  ASSERT_EQ(c->size(), 1u);
+  EXPECT_EQ((*c)[0].size(), 10u);
+  o.tolerance = 0.005;  // nothing joins
+  c = EuclideanClusters(p, o);
+  ASSERT_TRUE(c.ok());
+  EXPECT_TRUE(c->empty());
+  o.tolerance = 0;
+  EXPECT_EQ(EuclideanClusters(p, o).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(SegmentTest, ExtractPlanesPeelsTheLargestFirst) {
+  // Floor (z = 0, 4000 points) and a wall (x = 1, 2000 points).
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> u(0, 1);
+  PointSet p;
+  p.positions.resize(3, 6000);
+  for (int i = 0; i < 4000; ++i) p.positions.col(i) << u(rng), u(rng), 0;
+  for (int i = 0; i < 2000; ++i) p.positions.col(4000 + i) << 1.5, u(rng), u(rng) + 0.1;
+  PlaneRansacOptions o;
+  o.distance = 0.005;
+  auto planes = ExtractPlanes(p, o, 5, 500);
+  ASSERT_TRUE(planes.ok());
+  ASSERT_EQ(planes->size(), 2u);
+  EXPECT_EQ((*planes)[0].inliers.size(), 4000u);
+  EXPECT_EQ((*planes)[1].inliers.size(), 2000u);
+  EXPECT_GT(std::abs((*planes)[1].plane.normal.x()), 0.9999);
+}
+
+}  // namespace
+}  // namespace percept::cloud
