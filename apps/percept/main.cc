@@ -21,11 +21,13 @@
 #include "percept/optim/bal.h"
 #include "percept/pipeline/config.h"
 #include "percept/pipeline/runner.h"
+#include "percept/stages/cloud.h"
 #include "percept/stages/core.h"
 #include "percept/stages/features.h"
 #include "percept/stages/geometry.h"
 #include "percept/stages/optim.h"
 #include "percept/stages/sfm.h"
+#include "cloud_commands.h"
 #include "reconstruct.h"
 
 namespace {
@@ -285,6 +287,84 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   reconstruct->add_flag("--force", force, "rerun every stage, ignoring the cache");
 
+  percept::app::AlignArgs align_args;
+  auto* align = app.add_subcommand(
+      "align", "register a source cloud onto a target (global and/or ICP); writes the 4x4");
+  align->add_option("--source", align_args.source, "the cloud (or mesh) to move")->required();
+  align->add_option("--target", align_args.target, "the cloud that stays fixed")->required();
+  align->add_option("--init", align_args.init,
+                    "identity, global (FPFH + RANSAC), or a 4x4 row-major matrix file");
+  align->add_option("--method", align_args.method, "ICP variant")
+      ->check(CLI::IsMember({"point_to_plane", "point_to_point", "gicp"}));
+  align->add_option("--max-distance", align_args.max_distance,
+                    "ICP correspondence distance in metres (0: the target's diagonal / 50)")
+      ->check(CLI::NonNegativeNumber);
+  align->add_option("--kernel", align_args.kernel, "robust ICP kernel")
+      ->check(CLI::IsMember({"none", "huber", "tukey"}));
+  align->add_option("--max-iterations", align_args.max_iterations, "ICP iteration cap")
+      ->check(CLI::PositiveNumber);
+  align->add_option("--min-fitness", align_args.min_fitness,
+                    "fail when the inlier fraction is below this")
+      ->check(CLI::Range(0.0, 1.0));
+  align->add_option("--units", align_args.units, "units of both files")
+      ->check(CLI::IsMember({"m", "cm", "mm"}));
+  align->add_option("--out", align_args.out, "write the 4x4 source -> target matrix here")
+      ->required();
+  align->add_option("--aligned-out", align_args.aligned_out,
+                    "write the moved source here (.ply, .pcd or .xyz)");
+  align->add_option("--workspace", align_args.workspace,
+                    "keep the run in this folder (default: a temporary folder, removed)");
+  align->add_option("--threads", threads, "worker threads; 0 = all cores")
+      ->check(CLI::NonNegativeNumber);
+
+  percept::app::SegmentArgs segment_args;
+  auto* segment = app.add_subcommand(
+      "segment", "segment a cloud: table top (plane + objects), RANSAC planes or clusters");
+  segment->add_option("--cloud", segment_args.cloud, "the cloud file")->required();
+  segment->add_option("--out", segment_args.out,
+                      "folder for labelled.ply, segment_NNN.ply and segments.json")
+      ->required();
+  segment->add_option("--method", segment_args.method, "segmentation method")
+      ->check(CLI::IsMember({"table_top", "planes", "euclidean", "ground"}));
+  segment->add_option("--plane-distance", segment_args.plane_distance,
+                      "RANSAC plane inlier distance in metres")
+      ->check(CLI::PositiveNumber);
+  segment->add_option("--cluster-tolerance", segment_args.cluster_tolerance,
+                      "points closer than this (metres) join a cluster")
+      ->check(CLI::PositiveNumber);
+  segment->add_option("--min-cluster-size", segment_args.min_cluster_size,
+                      "smaller clusters are dropped")
+      ->check(CLI::PositiveNumber);
+  segment->add_option("--units", segment_args.units, "units of the file")
+      ->check(CLI::IsMember({"m", "cm", "mm"}));
+  segment->add_option("--workspace", segment_args.workspace,
+                      "keep the run in this folder (default: a temporary folder, removed)");
+  segment->add_option("--threads", threads, "worker threads; 0 = all cores")
+      ->check(CLI::NonNegativeNumber);
+
+  percept::app::CompareArgs compare_args;
+  auto* compare = app.add_subcommand(
+      "compare", "conformity control: align a test cloud to a reference and map the deviations");
+  compare->add_option("--test", compare_args.test, "the cloud to check")->required();
+  compare->add_option("--reference", compare_args.reference, "the reference cloud (or mesh)")
+      ->required();
+  compare->add_option("--out", compare_args.out,
+                      "folder for deviations.ply, histogram.png, stats.json, transform.txt")
+      ->required();
+  compare->add_flag("--no-align", compare_args.no_align, "the clouds are already aligned");
+  compare->add_option("--max-distance", compare_args.max_distance,
+                      "ICP correspondence distance in metres (0: the reference's diagonal / 20)")
+      ->check(CLI::NonNegativeNumber);
+  compare->add_option("--outside-distance", compare_args.outside_distance,
+                      "test points farther than this from the reference are left out (0: none)")
+      ->check(CLI::NonNegativeNumber);
+  compare->add_option("--units", compare_args.units, "units of both files")
+      ->check(CLI::IsMember({"m", "cm", "mm"}));
+  compare->add_option("--workspace", compare_args.workspace,
+                      "keep the run in this folder (default: a temporary folder, removed)");
+  compare->add_option("--threads", threads, "worker threads; 0 = all cores")
+      ->check(CLI::NonNegativeNumber);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -299,6 +379,7 @@ int main(int argc, char** argv) {
   if (reg.ok()) reg = percept::stages::RegisterGeometryStages(registry);
   if (reg.ok()) reg = percept::stages::RegisterOptimStages(registry);
   if (reg.ok()) reg = percept::stages::RegisterSfmStages(registry);
+  if (reg.ok()) reg = percept::stages::RegisterCloudStages(registry);
   if (!reg.ok()) {
     std::cerr << "percept: internal error: " << reg.message() << "\n";
     return 1;
@@ -340,7 +421,46 @@ int main(int argc, char** argv) {
     if (!workspace.empty()) overrides.workspace = workspace;
     if (threads >= 0) overrides.threads = threads;
     LoadResult loaded;
-    if (app.got_subcommand("reconstruct")) {
+    std::string temporary_workspace;  // removed at the end (cloud commands without --workspace)
+    struct RemoveAtExit {
+      std::string* path;
+      ~RemoveAtExit() {
+        std::error_code ec;
+        if (!path->empty()) std::filesystem::remove_all(*path, ec);
+      }
+    } remove_at_exit{&temporary_workspace};
+    // align and segment: a generated pipeline, in --workspace or a temporary folder.
+    const bool aligning = app.got_subcommand("align"), segmenting = app.got_subcommand("segment"),
+               comparing = app.got_subcommand("compare");
+    if (aligning || segmenting || comparing) {
+      const char* name = aligning ? "align" : segmenting ? "segment" : "compare";
+      std::string error;
+      const std::string yaml =
+          aligning     ? percept::app::AlignConfigYaml(align_args, &error)
+          : segmenting ? percept::app::SegmentConfigYaml(segment_args, &error)
+                       : percept::app::CompareConfigYaml(compare_args, &error);
+      if (!error.empty()) {
+        std::cerr << "percept " << name << ": " << error << "\n";
+        return kUsageError;
+      }
+      std::string ws = aligning     ? align_args.workspace
+                       : segmenting ? segment_args.workspace
+                                    : compare_args.workspace;
+      if (ws.empty()) {
+        std::string tmpl =
+            (std::filesystem::temp_directory_path() / (std::string("percept-") + name + "-XXXXXX"))
+                .string();
+        if (mkdtemp(tmpl.data()) == nullptr) {
+          std::cerr << "percept " << name << ": cannot create a temporary folder in "
+                    << std::filesystem::temp_directory_path().string() << "\n";
+          return 1;
+        }
+        ws = temporary_workspace = tmpl;
+      }
+      overrides.workspace = std::filesystem::absolute(ws).lexically_normal().string();
+      loaded = percept::pipeline::LoadConfigFromString(
+          yaml, *overrides.workspace + "/" + name + ".yaml", registry, overrides);
+    } else if (app.got_subcommand("reconstruct")) {
       // The generated pipeline, saved in the workspace for `percept run`.
       std::string error;
       std::string yaml;
@@ -392,6 +512,9 @@ int main(int argc, char** argv) {
       }
       return percept::ExitCodeFor(report.status);
     }
+    if (app.got_subcommand("align")) return percept::app::FinishAlign(align_args, report);
+    if (segmenting) return percept::app::FinishSegment(segment_args, report);
+    if (comparing) return percept::app::FinishCompare(compare_args, report);
     return 0;
   } catch (const std::exception& e) {
     std::cerr << "percept: internal error: " << e.what() << "\n";

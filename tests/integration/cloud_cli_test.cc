@@ -1,0 +1,358 @@
+// `percept align`, `percept segment` and the cloud stages through the CLI,
+// on synthetic clouds written by the test (known motion or labels, so exact
+// ground truth), and on the Stanford bunny scans when ../shared/datasets is
+// present.
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include <Eigen/Geometry>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "integration/run_util.h"
+#include "percept/core/atomic_file.h"
+#include "percept/core/ply.h"
+
+namespace percept {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::Process;
+using testing::RunPercept;
+
+const std::string kShared = PERCEPT_SHARED_DATASETS;
+
+std::string FreshDir(const std::string& tag) {
+  const std::string dir =
+      (fs::path(::testing::TempDir()) / ("align_" + tag)).lexically_normal().string();
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  return dir;
+}
+
+// A non-symmetric smooth surface patch of about 0.3 m, 1 cm sampling, with
+// a bump so that no sliding motion fits it.
+PointSet Surface(std::mt19937_64* rng) {
+  std::uniform_real_distribution<double> u(-0.15, 0.15);
+  PointSet p;
+  p.positions.resize(3, 6000);
+  for (Eigen::Index i = 0; i < p.positions.cols(); ++i) {
+    const double x = u(*rng), y = u(*rng);
+    const double z = 0.05 * std::sin(12 * x) * std::cos(9 * y) + 0.04 * std::exp(-60 * (x * x + (y - 0.05) * (y - 0.05))) + 0.2 * x * y;
+    p.positions.col(i) << x, y, z;
+  }
+  return p;
+}
+
+Eigen::Matrix4d Motion(double deg, const Eigen::Vector3d& axis, const Eigen::Vector3d& t) {
+  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+  m.topLeftCorner<3, 3>() = Eigen::AngleAxisd(deg * M_PI / 180, axis.normalized()).toRotationMatrix();
+  m.topRightCorner<3, 1>() = t;
+  return m;
+}
+
+PointSet Apply(const PointSet& p, const Eigen::Matrix4d& m) {
+  PointSet out = p;
+  out.positions = (m.topLeftCorner<3, 3>() * p.positions).colwise() + m.topRightCorner<3, 1>();
+  return out;
+}
+
+void WritePly(const std::string& path, const PointSet& p) {
+  ASSERT_TRUE(WriteFileAtomic(path, PointSetToPly(p, true)).ok());
+}
+
+// The 16 numbers of a 4x4 text file, '#' lines skipped (read independently
+// of the code under test).
+Eigen::Matrix4d ReadMatrix(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::vector<double> v;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    double x;
+    while (ls >> x) v.push_back(x);
+  }
+  Eigen::Matrix4d m = Eigen::Matrix4d::Zero();
+  EXPECT_EQ(v.size(), 16u) << path;
+  for (size_t i = 0; i < 16 && i < v.size(); ++i) m(static_cast<int>(i / 4), static_cast<int>(i % 4)) = v[i];
+  return m;
+}
+
+double RotationDeg(const Eigen::Matrix4d& a, const Eigen::Matrix4d& b) {
+  const Eigen::Matrix3d d = a.topLeftCorner<3, 3>() * b.topLeftCorner<3, 3>().transpose();
+  return std::acos(std::clamp((d.trace() - 1) / 2, -1.0, 1.0)) * 180 / M_PI;
+}
+double TranslationM(const Eigen::Matrix4d& a, const Eigen::Matrix4d& b) {
+  return (a.topRightCorner<3, 1>() - b.topRightCorner<3, 1>()).norm();
+}
+
+TEST(AlignCli, RecoversAKnownMotion) {
+  const std::string dir = FreshDir("known");
+  std::mt19937_64 rng(7);
+  const PointSet target = Surface(&rng);
+  // The source is the target seen from a pose 6 degrees and 15 mm away:
+  // p_target = T p_source, so p_source = T^-1 p_target.
+  const Eigen::Matrix4d truth = Motion(6, {1, 2, 3}, {0.01, -0.005, 0.01});
+  WritePly(dir + "/target.ply", target);
+  WritePly(dir + "/source.ply", Apply(target, truth.inverse()));
+  const auto r = RunPercept({"align", "--source", dir + "/source.ply", "--target",
+                             dir + "/target.ply", "--max-distance", "0.05", "--out",
+                             dir + "/T.txt", "--aligned-out", dir + "/aligned.pcd"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  const Eigen::Matrix4d t = ReadMatrix(dir + "/T.txt");
+  // Noise-free and fully overlapping: the motion is recovered to numerical precision.
+  EXPECT_LT(RotationDeg(t, truth), 1e-3);
+  EXPECT_LT(TranslationM(t, truth), 1e-5);
+  EXPECT_NE(r.out.find("fitness 1"), std::string::npos) << r.out;
+  EXPECT_TRUE(fs::exists(dir + "/aligned.pcd"));
+}
+
+TEST(AlignCli, NonOverlappingCloudsFailAndWriteNothing) {
+  const std::string dir = FreshDir("apart");
+  std::mt19937_64 rng(8);
+  const PointSet target = Surface(&rng);
+  WritePly(dir + "/target.ply", target);
+  WritePly(dir + "/source.ply", Apply(target, Motion(0, {0, 0, 1}, {5, 0, 0})));
+  const auto r = RunPercept({"align", "--source", dir + "/source.ply", "--target",
+                             dir + "/target.ply", "--max-distance", "0.05", "--out",
+                             dir + "/T.txt"});
+  EXPECT_EQ(r.exit_code, 1) << r.out << r.err;
+  EXPECT_NE(r.err.find("alignment failed"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir + "/T.txt"));
+}
+
+TEST(AlignCli, BadArgumentsAndBadFiles) {
+  const std::string dir = FreshDir("bad");
+  auto run = [&](std::vector<std::string> args) { return RunPercept(args); };
+  // Usage errors: exit 2.
+  EXPECT_EQ(run({"align", "--target", dir + "/t.ply", "--out", dir + "/T.txt"}).exit_code, 2);
+  const auto missing = run({"align", "--source", dir + "/nope.ply", "--target", dir + "/nope.ply",
+                            "--out", dir + "/T.txt"});
+  EXPECT_EQ(missing.exit_code, 2);
+  EXPECT_NE(missing.err.find("nope.ply: no such file"), std::string::npos) << missing.err;
+  std::ofstream(dir + "/corrupt.ply") << "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\n";
+  std::mt19937_64 rng(9);
+  WritePly(dir + "/good.ply", Surface(&rng));
+  EXPECT_EQ(run({"align", "--source", dir + "/good.ply", "--target", dir + "/good.ply", "--init",
+                 "bogus", "--out", dir + "/T.txt"})
+                .exit_code,
+            2);
+  // A corrupt file is a runtime failure (exit 1) naming the file.
+  const auto corrupt = run({"align", "--source", dir + "/corrupt.ply", "--target",
+                            dir + "/good.ply", "--out", dir + "/T.txt"});
+  EXPECT_EQ(corrupt.exit_code, 1) << corrupt.err;
+  EXPECT_NE(corrupt.err.find("corrupt.ply"), std::string::npos) << corrupt.err;
+  EXPECT_FALSE(fs::exists(dir + "/T.txt"));
+}
+
+TEST(AlignCli, WarnsWhenUnitsLookMismatched) {
+  const std::string dir = FreshDir("units");
+  std::mt19937_64 rng(14);
+  const PointSet target = Surface(&rng);
+  PointSet mm = target;
+  mm.positions *= 1000;  // the same part written in millimetres
+  WritePly(dir + "/target.ply", target);
+  WritePly(dir + "/source_mm.ply", mm);
+  const auto r = RunPercept({"align", "--source", dir + "/source_mm.ply", "--target",
+                             dir + "/target.ply", "--out", dir + "/T.txt"});
+  EXPECT_NE(r.err.find("same units"), std::string::npos) << r.err;
+  EXPECT_EQ(r.exit_code, 1) << "a 1000x scale cannot be aligned rigidly: " << r.out;
+  EXPECT_FALSE(fs::exists(dir + "/T.txt"));
+}
+
+// Stanford bunny, from identity (the scans are about 45 degrees apart):
+// global registration, then point-to-plane ICP, through the CLI. Ground
+// truth from bun.conf via scan_to_common_4x4.txt (p_common = M p_scan).
+std::map<std::string, Eigen::Matrix4d> BunnyPoses() {
+  std::map<std::string, Eigen::Matrix4d> poses;
+  std::ifstream in(kShared + "/3d/bunny/scan_to_common_4x4.txt");
+  std::string line, name;
+  std::vector<double> v;
+  while (std::getline(in, line)) {
+    if (line.empty()) continue;
+    if (line[0] == '#') continue;
+    std::istringstream ls(line);
+    std::string first;
+    ls >> first;
+    if (first.find(".ply") != std::string::npos) {
+      name = first;
+      v.clear();
+      double x;
+      while (ls >> x) v.push_back(x);
+    } else {
+      v.push_back(std::stod(first));
+      double x;
+      while (ls >> x) v.push_back(x);
+    }
+    if (!name.empty() && v.size() == 16) {
+      Eigen::Matrix4d m;
+      for (int i = 0; i < 16; ++i) m(i / 4, i % 4) = v[static_cast<size_t>(i)];
+      poses[name] = m;
+      v.clear();
+    }
+  }
+  return poses;
+}
+
+TEST(AlignCli, BunnyGlobalThenIcpFromIdentity) {
+  const std::string bunny = kShared + "/3d/bunny";
+  if (!fs::exists(bunny + "/bun045.ply")) GTEST_SKIP() << "no " << bunny << " (shared dataset absent)";
+  const auto poses = BunnyPoses();
+  ASSERT_TRUE(poses.count("bun045.ply") && poses.count("bun000.ply"))
+      << "cannot parse scan_to_common_4x4.txt";
+  const Eigen::Matrix4d truth = poses.at("bun000.ply").inverse() * poses.at("bun045.ply");
+  const std::string dir = FreshDir("bunny");
+  const auto r = RunPercept({"align", "--source", bunny + "/bun045.ply", "--target",
+                             bunny + "/bun000.ply", "--init", "global", "--max-distance", "0.002",
+                             "--out", dir + "/T.txt"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  const Eigen::Matrix4d t = ReadMatrix(dir + "/T.txt");
+  EXPECT_LT(RotationDeg(t, truth), 0.5) << r.out;
+  EXPECT_LT(TranslationM(t, truth), 0.002) << r.out;
+}
+
+TEST(SegmentCli, TableTopFindsTheBoxesOnATable) {
+  const std::string dir = FreshDir("segment");
+  std::mt19937_64 rng(10);
+  std::uniform_real_distribution<double> u(0, 1);
+  // A table at z = 0 seen from z = 1.5, two boxes on it (tops and one side).
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i < 15000; ++i) pts.emplace_back(u(rng) - 0.5, u(rng) - 0.5, 0);
+  for (const auto& [cx, h] : {std::pair<double, double>{-0.2, 0.1}, {0.25, 0.15}}) {
+    for (int i = 0; i < 2000; ++i) {
+      pts.emplace_back(cx + 0.1 * u(rng) - 0.05, 0.1 * u(rng) - 0.05, h);
+      pts.emplace_back(cx + 0.05, 0.1 * u(rng) - 0.05, 0.012 + u(rng) * (h - 0.012));
+    }
+  }
+  PointSet cloud;
+  cloud.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
+  for (size_t i = 0; i < pts.size(); ++i) cloud.positions.col(static_cast<Eigen::Index>(i)) = pts[i];
+  WritePly(dir + "/scene.ply", cloud);
+  const auto r = RunPercept({"segment", "--cloud", dir + "/scene.ply", "--out", dir + "/out"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream in(dir + "/out/segments.json");
+  ASSERT_TRUE(in) << "no segments.json";
+  const nlohmann::json doc = nlohmann::json::parse(in);
+  ASSERT_EQ(doc["segments"].size(), 3u) << doc.dump(1);  // the table, then two boxes
+  EXPECT_EQ(doc["segments"][0]["points"], 15000);
+  EXPECT_EQ(doc["segments"][1]["points"], 4000);
+  EXPECT_EQ(doc["segments"][2]["points"], 4000);
+  // The taller box (x = 0.25) has the larger centroid height.
+  EXPECT_GT(doc["segments"][1]["centroid"][2].get<double>() + doc["segments"][2]["centroid"][2].get<double>(), 0.1);
+  for (const char* f : {"labelled.ply", "segment_001.ply", "segment_002.ply", "segment_003.ply"}) {
+    EXPECT_TRUE(fs::exists(dir + "/out/" + f)) << f;
+  }
+  EXPECT_NE(r.out.find("2 objects"), std::string::npos) << r.out;
+  // A cloud that is not there: usage error.
+  EXPECT_EQ(RunPercept({"segment", "--cloud", dir + "/none.ply", "--out", dir + "/o2"}).exit_code, 2);
+}
+
+TEST(CompareCli, FindsABumpAfterAlignment) {
+  const std::string dir = FreshDir("compare");
+  std::mt19937_64 rng(11);
+  const PointSet reference = Surface(&rng);
+  // The test part: the reference resampled, with a 4 mm bump where x > 0.1,
+  // and moved by a small misplacement that compare must undo.
+  std::mt19937_64 rng2(12);
+  PointSet test = Surface(&rng2);
+  size_t bump = 0;
+  for (Eigen::Index i = 0; i < test.positions.cols(); ++i) {
+    if (test.positions(0, i) > 0.1) {
+      test.positions(2, i) += 0.004;
+      ++bump;
+    }
+  }
+  WritePly(dir + "/reference.ply", reference);
+  WritePly(dir + "/test.ply", Apply(test, Motion(1.5, {0, 1, 1}, {0.003, 0.002, -0.002})));
+  const auto r = RunPercept({"compare", "--test", dir + "/test.ply", "--reference",
+                             dir + "/reference.ply", "--out", dir + "/out"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream in(dir + "/out/stats.json");
+  ASSERT_TRUE(in);
+  const nlohmann::json stats = nlohmann::json::parse(in);
+  EXPECT_TRUE(stats["signed"].get<bool>());
+  EXPECT_EQ(stats["points"], test.size());
+  // The alignment ignores the defect: the rest conforms to well under 0.2 mm
+  // at the median (the clouds are two samplings of one surface), and the
+  // bump, a sixth of the points, shows at nearly its 4 mm along the normal.
+  EXPECT_LT(stats["median_abs_m"].get<double>(), 0.0002) << stats.dump();
+  EXPECT_GT(stats["p95_abs_m"].get<double>(), 0.003) << stats.dump();
+  EXPECT_GT(stats["max_abs_m"].get<double>(), 0.0035) << stats.dump();
+  EXPECT_LT(stats["max_abs_m"].get<double>(), 0.0045) << stats.dump();
+  EXPECT_GT(bump, test.size() / 8);
+  for (const char* f : {"deviations.ply", "histogram.png", "stats.json", "transform.txt"}) {
+    EXPECT_TRUE(fs::exists(dir + "/out/" + f)) << f;
+  }
+  const std::string png = Process::Slurp(dir + "/out/histogram.png");
+  EXPECT_EQ(png.substr(1, 3), "PNG");
+}
+
+TEST(CloudConfigs, FitPrimitivesStageFindsASphere) {
+  const std::string dir = FreshDir("primitives");
+  std::mt19937_64 rng(13);
+  std::normal_distribution<double> g(0, 1);
+  // A sphere of radius 0.2 m far from the origin (local-origin handling), 0.3 mm noise.
+  const Eigen::Vector3d centre(5e5, 2e5, 30);
+  PointSet sphere;
+  sphere.positions.resize(3, 4000);
+  for (Eigen::Index i = 0; i < 4000; ++i) {
+    const Eigen::Vector3d d = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+    sphere.positions.col(i) = centre + (0.2 + 0.0003 * g(rng)) * d;
+  }
+  WritePly(dir + "/sphere.ply", sphere);
+  std::ofstream(dir + "/fit.yaml") << "version: 1\nstages:\n  - load_cloud: {path: sphere.ply}\n"
+                                      "  - fit_primitives: {shape: sphere, distance: 0.002}\n";
+  const auto r = RunPercept({"run", dir + "/fit.yaml", "--workspace", dir + "/ws"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream in(dir + "/ws/fit_primitives/primitives.json");
+  ASSERT_TRUE(in);
+  const nlohmann::json fit = nlohmann::json::parse(in);
+  EXPECT_NEAR(fit["radius_m"].get<double>(), 0.2, 0.0002);
+  for (int d = 0; d < 3; ++d) EXPECT_NEAR(fit["center"][d].get<double>(), centre(d), 0.0002) << d;
+  EXPECT_GT(fit["inliers"].get<int>(), 3950);
+  EXPECT_NEAR(fit["rms_m"].get<double>(), 0.0003, 0.0001);
+}
+
+TEST(CloudConfigs, GroundSegmentationOfAnIsprsSample) {
+  const std::string sample = kShared + "/3d/isprs-filtertest/labeled_pcd/samp12.pcd";
+  if (!fs::exists(sample)) GTEST_SKIP() << "no " << sample << " (shared dataset absent)";
+  const std::string dir = FreshDir("ground");
+  std::ofstream(dir + "/ground.yaml")
+      << "version: 1\nstages:\n  - load_cloud: {path: " << nlohmann::json(sample).dump()
+      << "}\n  - segment: {method: ground, ground_truth_label: 0}\n";
+  const auto r = RunPercept({"run", dir + "/ground.yaml", "--workspace", dir + "/ws"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream in(dir + "/ws/report.json");
+  const nlohmann::json report = nlohmann::json::parse(in);
+  const nlohmann::json* m = nullptr;
+  for (const auto& s : report["stages"]) {
+    if (s["type"] == "segment") m = &s["metrics"];
+  }
+  ASSERT_NE(m, nullptr);
+  // samp12 (urban, 52119 points): total error 2.77% measured (module test);
+  // the stage must reproduce it through the pipeline.
+  EXPECT_LT((*m)["total_error"].get<double>(), 0.04) << m->dump();
+  EXPECT_EQ((*m)["ground_points"].get<size_t>() + (*m)["object_points"].get<size_t>(), 52119u);
+  EXPECT_TRUE(fs::exists(dir + "/ws/segment/segments/segment_002.ply"));
+}
+
+TEST(CloudConfigs, AlignBunnyConfigRuns) {
+  const std::string bunny = kShared + "/3d/bunny";
+  if (!fs::exists(bunny + "/bun045.ply")) GTEST_SKIP() << "no " << bunny << " (shared dataset absent)";
+  const std::string ws = FreshDir("config");
+  const auto r = RunPercept({"run", std::string(PERCEPT_SOURCE_DIR) + "/configs/align-bunny.yaml",
+                             "--workspace", ws});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  const auto poses = BunnyPoses();
+  const Eigen::Matrix4d truth = poses.at("bun000.ply").inverse() * poses.at("bun045.ply");
+  const Eigen::Matrix4d t = ReadMatrix(ws + "/register/transform.txt");
+  EXPECT_LT(RotationDeg(t, truth), 0.5);
+  EXPECT_LT(TranslationM(t, truth), 0.002);
+}
+
+}  // namespace
+}  // namespace percept
