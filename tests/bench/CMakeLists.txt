@@ -1,0 +1,13 @@
+# Helper programs of the benchmark scripts in this folder. EXCLUDE_FROM_ALL:
+# each script builds the target it needs (cmake --build build --target ...).
+
+# icp_vs_open3d_pcl.sh: percept and PCL point-to-plane ICP on the bunny pairs.
+add_executable(icp_bench EXCLUDE_FROM_ALL icp_bench.cc)
+target_link_libraries(icp_bench PRIVATE percept_cloud percept_core ${PCL_LIBRARIES})
+target_include_directories(icp_bench SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_compile_definitions(icp_bench PRIVATE ${PCL_DEFINITIONS})
+
+# global_vs_open3d.sh: percept's GlobalRegistration (FPFH + RANSAC) on the
+# 3DMatch redkitchen pair from seeded random poses.
+add_executable(global_registration_bench EXCLUDE_FROM_ALL global_registration_bench.cc)
+target_link_libraries(global_registration_bench PRIVATE percept_cloud percept_core)
