@@ -189,15 +189,15 @@ Run RunPcl(const pcl::PointCloud<pcl::PointNormal>::Ptr& src,
 }
 
 void Print(const char* tool, const char* mode, const std::string& pair, uint32_t seed,
-           const Run& run, const Eigen::Matrix4d& truth, const PointSet& src,
-           const PointSet& tgt, double distance) {
+           const Run& run, const Eigen::Matrix4d& truth, const PointSet& src, const PointSet& tgt,
+           double distance) {
   // Fitness and RMSE by the same code for every tool.
   const cloud::RegistrationResult e = cloud::EvaluateRegistration(src, tgt, run.t, distance);
-  std::printf("tool=%s mode=%s pair=%s seed=%u time_ms=%.2f rot_err_deg=%.5f trans_err_mm=%.4f "
-              "iterations=%d fitness=%.5f rmse_mm=%.4f\n",
-              tool, mode, pair.c_str(), seed, run.time_ms, cloud::RotationErrorDeg(run.t, truth),
-              1e3 * cloud::TranslationError(run.t, truth), run.iterations, e.fitness,
-              1e3 * e.inlier_rmse);
+  std::printf(
+      "tool=%s mode=%s pair=%s seed=%u time_ms=%.2f rot_err_deg=%.5f trans_err_mm=%.4f "
+      "iterations=%d fitness=%.5f rmse_mm=%.4f\n",
+      tool, mode, pair.c_str(), seed, run.time_ms, cloud::RotationErrorDeg(run.t, truth),
+      1e3 * cloud::TranslationError(run.t, truth), run.iterations, e.fitness, 1e3 * e.inlier_rmse);
   std::fflush(stdout);
 }
 
@@ -249,7 +249,8 @@ int main(int argc, char** argv) {
       warmed = true;
     }
     for (int seed = 1; seed <= seeds; ++seed) {
-      const Eigen::Matrix4d start = Perturbed(truth, centre, angle, offset, static_cast<uint32_t>(seed));
+      const Eigen::Matrix4d start =
+          Perturbed(truth, centre, angle, offset, static_cast<uint32_t>(seed));
       starts << sn << ' ' << tn << ' ' << seed;
       starts.precision(17);
       for (const Eigen::Matrix4d* m : {&truth, &start})

@@ -24,10 +24,10 @@ namespace {
 const std::string kData = std::string(PERCEPT_SHARED_DATASETS) + "/3d";
 const std::string kBunny = kData + "/bunny";
 
-#define SKIP_WITHOUT(path)                                                              \
-  if (!std::filesystem::exists(path)) {                                                \
-    GTEST_SKIP() << "shared dataset not found: " << (path)                             \
-                 << " (../shared/datasets is not available on this machine)";          \
+#define SKIP_WITHOUT(path)                                                    \
+  if (!std::filesystem::exists(path)) {                                       \
+    GTEST_SKIP() << "shared dataset not found: " << (path)                    \
+                 << " (../shared/datasets is not available on this machine)"; \
   }
 
 // scan_to_common_4x4.txt: "NAME.ply m00 ... m33" per scan, p_common = M p_scan.
@@ -125,8 +125,8 @@ TEST(IcpDataTest, Bun045ToBun000PointToPlaneFromPerturbedStarts) {
 // (their overlap is smaller: 87 % and 69 % within 3 mm).
 TEST(IcpDataTest, OtherBunnyPairsPointToPlane) {
   SKIP_WITHOUT(kBunny + "/bun090.ply");
-  for (const auto& [source, target] :
-       std::vector<std::pair<std::string, std::string>>{{"bun315", "bun000"}, {"bun090", "bun045"}}) {
+  for (const auto& [source, target] : std::vector<std::pair<std::string, std::string>>{
+           {"bun315", "bun000"}, {"bun090", "bun045"}}) {
     const Pair pair = LoadBunnyPair(source, target);
     for (uint32_t seed = 1; seed <= 3; ++seed) {
       IcpOptions options;
@@ -139,6 +139,19 @@ TEST(IcpDataTest, OtherBunnyPairsPointToPlane) {
       EXPECT_LT(RotationErrorDeg(r->transformation, pair.truth), 0.15);
       EXPECT_LT(TranslationError(r->transformation, pair.truth), 0.0005);
     }
+    // 30 iterations without stopping (most searches skipped once settled):
+    // the metrics are those of a fresh search.
+    IcpOptions fixed;
+    fixed.max_correspondence_distance = 0.01;
+    fixed.relative_fitness = fixed.relative_rmse = 0;
+    const StatusOr<RegistrationResult> r =
+        Icp(pair.source, pair.target, Perturbed(pair.truth, pair.centre, 10, 0.01, 9), fixed);
+    ASSERT_TRUE(r.ok());
+    EXPECT_EQ(r->iterations, 30);
+    const RegistrationResult e =
+        EvaluateRegistration(pair.source, pair.target, r->transformation, 0.01);
+    EXPECT_EQ(r->correspondences, e.correspondences);
+    EXPECT_NEAR(r->inlier_rmse, e.inlier_rmse, 1e-12 * e.inlier_rmse);
   }
 }
 

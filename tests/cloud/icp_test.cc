@@ -42,7 +42,8 @@ PointSet Surface(int n, uint64_t seed, bool normals = false) {
 
 Eigen::Matrix4d Rigid(const Eigen::Vector3d& axis, double angle_deg, const Eigen::Vector3d& t) {
   Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
-  m.topLeftCorner<3, 3>() = Eigen::AngleAxisd(angle_deg * M_PI / 180, axis.normalized()).toRotationMatrix();
+  m.topLeftCorner<3, 3>() =
+      Eigen::AngleAxisd(angle_deg * M_PI / 180, axis.normalized()).toRotationMatrix();
   m.topRightCorner<3, 1>() = t;
   return m;
 }
@@ -50,14 +51,16 @@ Eigen::Matrix4d Rigid(const Eigen::Vector3d& axis, double angle_deg, const Eigen
 // A copy of `s` moved by m (positions and normals).
 PointSet Moved(const PointSet& s, const Eigen::Matrix4d& m) {
   PointSet out = s;
-  out.positions = (m.topLeftCorner<3, 3>() * s.positions).colwise() + Eigen::Vector3d(m.topRightCorner<3, 1>());
+  out.positions =
+      (m.topLeftCorner<3, 3>() * s.positions).colwise() + Eigen::Vector3d(m.topRightCorner<3, 1>());
   if (s.HasNormals()) out.normals = (m.topLeftCorner<3, 3>().cast<float>() * s.normals);
   return out;
 }
 
 // The ground truth source -> target used by most tests, and a start 4 deg
 // and 6 cm away from it.
-const Eigen::Matrix4d kTruth = Rigid(Eigen::Vector3d(0.2, -0.5, 1), 6.0, Eigen::Vector3d(0.05, -0.03, 0.02));
+const Eigen::Matrix4d kTruth =
+    Rigid(Eigen::Vector3d(0.2, -0.5, 1), 6.0, Eigen::Vector3d(0.05, -0.03, 0.02));
 const Eigen::Matrix4d kStart =
     Rigid(Eigen::Vector3d(1, 0.4, -0.3), 4.0, Eigen::Vector3d(0.03, 0.04, -0.02)) * kTruth;
 
@@ -74,7 +77,8 @@ IcpOptions ExactOptions(IcpMethod method) {
 TEST(IcpTest, PointToPointRecoversKnownMotion) {
   const PointSet target = Surface(6000, 1);
   const PointSet source = Moved(target, kTruth.inverse());
-  const StatusOr<RegistrationResult> r = Icp(source, target, kStart, ExactOptions(IcpMethod::kPointToPoint));
+  const StatusOr<RegistrationResult> r =
+      Icp(source, target, kStart, ExactOptions(IcpMethod::kPointToPoint));
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   EXPECT_TRUE(r->success) << r->failure;
   EXPECT_TRUE(r->converged);
@@ -91,7 +95,8 @@ TEST(IcpTest, PointToPointRecoversKnownMotion) {
 TEST(IcpTest, PointToPlaneRecoversKnownMotion) {
   const PointSet target = Surface(6000, 2);  // no normals: estimated
   const PointSet source = Moved(target, kTruth.inverse());
-  const StatusOr<RegistrationResult> r = Icp(source, target, kStart, ExactOptions(IcpMethod::kPointToPlane));
+  const StatusOr<RegistrationResult> r =
+      Icp(source, target, kStart, ExactOptions(IcpMethod::kPointToPlane));
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   EXPECT_TRUE(r->success) << r->failure;
   EXPECT_TRUE(r->converged);
@@ -102,7 +107,8 @@ TEST(IcpTest, PointToPlaneRecoversKnownMotion) {
   EXPECT_EQ(r->method, "point_to_plane");
   // Exact target normals give the same answer.
   const PointSet with_normals = Surface(6000, 2, true);
-  const StatusOr<RegistrationResult> n = Icp(source, with_normals, kStart, ExactOptions(IcpMethod::kPointToPlane));
+  const StatusOr<RegistrationResult> n =
+      Icp(source, with_normals, kStart, ExactOptions(IcpMethod::kPointToPlane));
   ASSERT_TRUE(n.ok());
   EXPECT_LT(RotationErrorDeg(n->transformation, kTruth), 1e-6 * 180 / M_PI);
   EXPECT_LT(TranslationError(n->transformation, kTruth), 1e-6);
@@ -188,7 +194,8 @@ TEST(IcpTest, RobustKernelsResistOutliers) {
     o.kernel_scale = 0.005;
     const StatusOr<RegistrationResult> huber = Icp(source, target, start, o);
     ASSERT_TRUE(huber.ok());
-    EXPECT_LT(TranslationError(huber->transformation, kTruth), 0.2 * plain_t) << IcpMethodName(method);
+    EXPECT_LT(TranslationError(huber->transformation, kTruth), 0.2 * plain_t)
+        << IcpMethodName(method);
     EXPECT_LT(RotationErrorDeg(huber->transformation, kTruth),
               std::max(0.05, 0.2 * RotationErrorDeg(plain->transformation, kTruth)));
   }
@@ -196,7 +203,8 @@ TEST(IcpTest, RobustKernelsResistOutliers) {
 
 TEST(IcpTest, NonOverlappingPairFails) {
   const PointSet target = Surface(3000, 8, true);
-  const PointSet source = Moved(Surface(3000, 9), Rigid(Eigen::Vector3d::UnitZ(), 0, Eigen::Vector3d(10, 0, 0)));
+  const PointSet source =
+      Moved(Surface(3000, 9), Rigid(Eigen::Vector3d::UnitZ(), 0, Eigen::Vector3d(10, 0, 0)));
   for (IcpMethod method : {IcpMethod::kPointToPlane, IcpMethod::kPointToPoint}) {
     IcpOptions o = ExactOptions(method);
     o.max_correspondence_distance = 0.1;
@@ -230,7 +238,8 @@ TEST(IcpTest, DifferentOriginsGiveTheWorldTransform) {
   target.origin = target_origin;
   // Truth in world coordinates: a rotation about the cloud (at the target
   // origin) plus a shift.
-  const Eigen::Matrix4d about = Rigid(Eigen::Vector3d(0.3, 0.2, 1), 5.0, Eigen::Vector3d(0.04, 0.02, -0.03));
+  const Eigen::Matrix4d about =
+      Rigid(Eigen::Vector3d(0.3, 0.2, 1), 5.0, Eigen::Vector3d(0.04, 0.02, -0.03));
   Eigen::Matrix4d shift = Eigen::Matrix4d::Identity();
   shift.topRightCorner<3, 1>() = target_origin;
   const Eigen::Matrix4d truth = shift * about * shift.inverse();
@@ -241,9 +250,11 @@ TEST(IcpTest, DifferentOriginsGiveTheWorldTransform) {
     // stored relative to source_origin.
     PointSet source;
     source.origin = source_origin;
-    source.positions = (about.inverse().topLeftCorner<3, 3>() * local.positions).colwise() +
-                       Eigen::Vector3d(about.inverse().topRightCorner<3, 1>() + (target_origin - source_origin));
-    const Eigen::Matrix4d start = shift * Rigid(Eigen::Vector3d(1, 0, 0), 2, Eigen::Vector3d(0.02, 0, 0)) *
+    source.positions =
+        (about.inverse().topLeftCorner<3, 3>() * local.positions).colwise() +
+        Eigen::Vector3d(about.inverse().topRightCorner<3, 1>() + (target_origin - source_origin));
+    const Eigen::Matrix4d start = shift *
+                                  Rigid(Eigen::Vector3d(1, 0, 0), 2, Eigen::Vector3d(0.02, 0, 0)) *
                                   about * shift.inverse();
     for (IcpMethod method : {IcpMethod::kPointToPlane, IcpMethod::kPointToPoint}) {
       const StatusOr<RegistrationResult> r = Icp(source, target, start, ExactOptions(method));
@@ -252,7 +263,8 @@ TEST(IcpTest, DifferentOriginsGiveTheWorldTransform) {
       EXPECT_LT(RotationErrorDeg(r->transformation, truth), 1e-6 * 180 / M_PI);
       // Compare where both transforms put a source world point (1e7 m
       // coordinates: TranslationError would measure at the world origin).
-      const Eigen::Vector4d w(source_origin.x() + source.positions(0, 0), source_origin.y() + source.positions(1, 0),
+      const Eigen::Vector4d w(source_origin.x() + source.positions(0, 0),
+                              source_origin.y() + source.positions(1, 0),
                               source_origin.z() + source.positions(2, 0), 1);
       EXPECT_LT((r->transformation * w - truth * w).norm(), 1e-6)
           << IcpMethodName(method) << " source origin " << source_origin.transpose();
@@ -280,6 +292,33 @@ TEST(IcpTest, ThreadCountDoesNotChangeTheResult) {
   EXPECT_EQ(one->inlier_rmse, two->inlier_rmse);
 }
 
+// Once the pose settles, passes skip most searches (proven margins): the
+// final correspondences must still be exactly those of a fresh search.
+TEST(IcpTest, SkippedSearchesChangeNothing) {
+  // The target covers x < 0.3 only: a third of the source has no match.
+  const PointSet full = Surface(6000, 19, true);
+  std::vector<bool> keep(full.size());
+  for (size_t i = 0; i < full.size(); ++i)
+    keep[i] = full.positions(0, static_cast<Eigen::Index>(i)) < 0.3;
+  const PointSet target = full.Select(keep);
+  const PointSet source = Moved(Surface(6000, 20), kTruth.inverse());
+  for (IcpMethod method : {IcpMethod::kPointToPlane, IcpMethod::kPointToPoint}) {
+    IcpOptions o = ExactOptions(method);
+    o.max_correspondence_distance = 0.08;
+    o.max_iterations = 60;
+    o.relative_fitness = o.relative_rmse = 0;  // all 60 iterations
+    const StatusOr<RegistrationResult> r = Icp(source, target, kStart, o);
+    ASSERT_TRUE(r.ok());
+    EXPECT_EQ(r->iterations, 60);
+    const RegistrationResult e = EvaluateRegistration(source, target, r->transformation, 0.08);
+    EXPECT_EQ(r->correspondences, e.correspondences) << IcpMethodName(method);
+    EXPECT_NEAR(r->inlier_rmse, e.inlier_rmse, 1e-12 * e.inlier_rmse);
+    EXPECT_NEAR(r->median_nn_distance, e.median_nn_distance, 1e-12);
+    EXPECT_GT(r->fitness, 0.55);
+    EXPECT_LT(r->fitness, 0.8);
+  }
+}
+
 TEST(IcpTest, Gicp) {
   const PointSet target = Surface(4000, 14);
   const PointSet source = Moved(Surface(4000, 15), kTruth.inverse());
@@ -302,7 +341,8 @@ TEST(IcpTest, EvaluateRegistration) {
   EXPECT_LT(good.inlier_rmse, 1e-12);
   EXPECT_EQ(good.correspondences, 3000u);
   EXPECT_EQ(good.transformation, kTruth);
-  const RegistrationResult bad = EvaluateRegistration(source, target, Eigen::Matrix4d::Identity(), 0.001, 0.5);
+  const RegistrationResult bad =
+      EvaluateRegistration(source, target, Eigen::Matrix4d::Identity(), 0.001, 0.5);
   EXPECT_FALSE(bad.success);
   EXPECT_LT(bad.fitness, 0.5);
   EXPECT_FALSE(bad.failure.empty());
@@ -318,7 +358,8 @@ TEST(IcpTest, BadInput) {
   StatusOr<RegistrationResult> r = Icp(PointSet{}, target, Eigen::Matrix4d::Identity(), o);
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.status().code(), StatusCode::kInvalidArgument);
-  EXPECT_NE(r.status().message().find("source cloud is empty"), std::string::npos) << r.status().message();
+  EXPECT_NE(r.status().message().find("source cloud is empty"), std::string::npos)
+      << r.status().message();
   r = Icp(target, PointSet{}, Eigen::Matrix4d::Identity(), o);
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("target cloud is empty"), std::string::npos);
@@ -340,7 +381,8 @@ TEST(IcpTest, BadInput) {
   EXPECT_EQ(r.status().code(), StatusCode::kFailedPrecondition);
   EXPECT_NE(r.status().message().find("normal"), std::string::npos) << r.status().message();
   // ... while point-to-point runs.
-  EXPECT_TRUE(Icp(line, line, Eigen::Matrix4d::Identity(), ExactOptions(IcpMethod::kPointToPoint)).ok());
+  EXPECT_TRUE(
+      Icp(line, line, Eigen::Matrix4d::Identity(), ExactOptions(IcpMethod::kPointToPoint)).ok());
   // Bad initial transforms.
   Eigen::Matrix4d scaled = Eigen::Matrix4d::Identity() * 2;
   scaled(3, 3) = 1;
@@ -440,12 +482,14 @@ TEST(TransformErrorTest, RotationAndTranslation) {
   EXPECT_NEAR(RotationErrorDeg(d * a, a), 1e-5, 1e-12);  // small angles stay accurate
   EXPECT_NEAR(TranslationError(d * a, a), 0.5, 1e-12);
   EXPECT_NEAR(RotationErrorDeg(Rigid(Eigen::Vector3d(1, 0, 0), 179.5, Eigen::Vector3d::Zero()),
-                               Eigen::Matrix4d::Identity()), 179.5, 1e-9);
+                               Eigen::Matrix4d::Identity()),
+              179.5, 1e-9);
 }
 
 TEST(TransformFileTest, RoundTripAndErrors) {
   test::TempDir dir;
-  const Eigen::Matrix4d t = Rigid(Eigen::Vector3d(0.1, 0.7, -0.2), 33.3, Eigen::Vector3d(1.0 / 3, -2e6, 0.1));
+  const Eigen::Matrix4d t =
+      Rigid(Eigen::Vector3d(0.1, 0.7, -0.2), 33.3, Eigen::Vector3d(1.0 / 3, -2e6, 0.1));
   const std::string path = dir.Sub("sub/t.txt");
   ASSERT_TRUE(WriteTransform(path, t, "bun045 -> bun000\nsecond line").ok());
   const std::string text = test::Slurp(path);
@@ -466,18 +510,21 @@ TEST(TransformFileTest, RoundTripAndErrors) {
   const StatusOr<Eigen::Matrix4d> ok = ReadTransform(bad);
   ASSERT_TRUE(ok.ok()) << ok.status().ToString();
   EXPECT_EQ((*ok)(2, 3), 7);
-  EXPECT_EQ(error_of("1 0 0 0\n0 1 x 0\n0 0 1 0\n0 0 0 1\n"), bad + ":2:5: expected a number, found 'x'");
+  EXPECT_EQ(error_of("1 0 0 0\n0 1 x 0\n0 0 1 0\n0 0 0 1\n"),
+            bad + ":2:5: expected a number, found 'x'");
   EXPECT_EQ(error_of("1 0 0 0\n0 1 0\n0 0 1 0\n0 0 0 1\n"),
             bad + ":2:6: expected 4 numbers in row 2 of the 4x4 matrix, found 3");
-  EXPECT_EQ(error_of("1 0 0 0 9\n"), bad + ":1:9: expected 4 numbers in row 1 of the 4x4 matrix, found 5");
+  EXPECT_EQ(error_of("1 0 0 0 9\n"),
+            bad + ":1:9: expected 4 numbers in row 1 of the 4x4 matrix, found 5");
   EXPECT_EQ(error_of("1 0 0 0\n0 1 0 0\n"),
             bad + ":3: expected 4 rows of 4 numbers (a 4x4 row-major matrix), found 2 rows");
   EXPECT_EQ(error_of("1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n1 1 1 1\n"),
             bad + ":5:1: expected the end of the 4x4 matrix, found a fifth row");
   EXPECT_EQ(error_of("1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 1 1\n"),
             bad + ":4:1: expected the last row of a rigid transform to be 0 0 0 1");
-  EXPECT_NE(error_of("1 0 0 nan\n0 1 0 0\n0 0 1 0\n0 0 0 1\n").find(":1:7: expected a finite number"),
-            std::string::npos);
+  EXPECT_NE(
+      error_of("1 0 0 nan\n0 1 0 0\n0 0 1 0\n0 0 0 1\n").find(":1:7: expected a finite number"),
+      std::string::npos);
   EXPECT_NE(error_of("").find("found 0 rows"), std::string::npos);
   const StatusOr<Eigen::Matrix4d> missing = ReadTransform(dir.Sub("missing.txt"));
   ASSERT_FALSE(missing.ok());

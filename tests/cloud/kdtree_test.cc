@@ -34,8 +34,8 @@ std::vector<std::pair<double, int>> BruteForce(const Eigen::Matrix3Xd& points,
 }
 
 // Checks Nearest, Knn and Radius for one query against brute force.
-void CheckQuery(const KdTree& tree, const Eigen::Matrix3Xd& points, const Eigen::Vector3d& q,
-                int k, double max_dist_sq, double radius) {
+void CheckQuery(const KdTree& tree, const Eigen::Matrix3Xd& points, const Eigen::Vector3d& q, int k,
+                double max_dist_sq, double radius) {
   const auto all = BruteForce(points, q);
   // Nearest (distance exact; the index is one of the points at that distance).
   double d2 = -1;
@@ -48,7 +48,8 @@ void CheckQuery(const KdTree& tree, const Eigen::Matrix3Xd& points, const Eigen:
     EXPECT_EQ((points.col(nn) - q).squaredNorm(), (points.col(all[0].second) - q).squaredNorm());
   }
   // NearestFrom: the same distance from any hint.
-  for (int hint : {0, static_cast<int>(points.cols()) / 2, nn, -1, static_cast<int>(points.cols()) + 5}) {
+  for (int hint :
+       {0, static_cast<int>(points.cols()) / 2, nn, -1, static_cast<int>(points.cols()) + 5}) {
     double h2 = -1;
     const int hn = tree.NearestFrom(q, hint, max_dist_sq, &h2);
     if (nn < 0) {
@@ -73,6 +74,14 @@ void CheckQuery(const KdTree& tree, const Eigen::Matrix3Xd& points, const Eigen:
     EXPECT_EQ(dist[i], all[i].first) << i;
     const Eigen::Vector3d d = points.col(idx[i]) - q;
     EXPECT_EQ(d.x() * d.x() + d.y() * d.y() + d.z() * d.z(), dist[i]);
+  }
+  // KnnFrom: the same distances from any hint.
+  for (int hint : {0, static_cast<int>(points.cols()) / 3, nn, -1}) {
+    std::vector<int> hidx;
+    std::vector<double> hdist;
+    tree.KnnFrom(q, hint, k, &hidx, &hdist, max_dist_sq);
+    ASSERT_EQ(hdist.size(), expected) << hint;
+    for (size_t i = 0; i < expected; ++i) EXPECT_EQ(hdist[i], all[i].first) << hint << " " << i;
   }
   // Radius: the set of indices within the radius, exactly.
   std::vector<int> ridx;
@@ -108,6 +117,45 @@ TEST(KdTreeTest, MatchesBruteForceOnRandomClouds) {
         CheckQuery(tree, points, q, 20, 0.05, 0.2);
       }
     }
+  }
+}
+
+TEST(KdTreeTest, LargeK) {
+  // Above 64 neighbours the k best are kept in a heap instead of a sorted
+  // array: both must agree with brute force.
+  std::mt19937_64 rng(7);
+  const Eigen::Matrix3Xd points = RandomCloud(rng, 3000);
+  const KdTree tree(points, 10);
+  for (int k : {63, 64, 65, 100, 700, 5000}) {
+    for (int t = 0; t < 10; ++t) {
+      const Eigen::Vector3d q = RandomCloud(rng, 1, 1.2).col(0);
+      CheckQuery(tree, points, q, k, std::numeric_limits<double>::infinity(), 0.25);
+      CheckQuery(tree, points, q, k, 0.09, 0.3);
+    }
+  }
+}
+
+TEST(KdTreeTest, ParallelBuildGivesTheSameTree) {
+  std::mt19937_64 rng(8);
+  const Eigen::Matrix3Xd points = RandomCloud(rng, 70000);
+  const KdTree one(points, 12, 1);
+  for (int threads : {2, 3, 0}) {
+    const KdTree many(points, 12, threads);
+    ASSERT_EQ(many.size(), one.size());
+    for (int t = 0; t < 200; ++t) {
+      const Eigen::Vector3d q = RandomCloud(rng, 1, 1.1).col(0);
+      std::vector<int> ia, ib;
+      std::vector<double> da, db;
+      one.Knn(q, 7, &ia, &da);
+      many.Knn(q, 7, &ib, &db);
+      EXPECT_EQ(ia, ib);  // same tree, same tie-breaking
+      EXPECT_EQ(da, db);
+      const int hint = static_cast<int>(t * 331 % points.cols());
+      double d1 = -1, d2 = -1;
+      EXPECT_EQ(one.NearestFrom(q, hint, 0.01, &d1), many.NearestFrom(q, hint, 0.01, &d2));
+      EXPECT_EQ(d1, d2);
+    }
+    CheckQuery(many, points, points.col(5), 12, std::numeric_limits<double>::infinity(), 0.05);
   }
 }
 
@@ -202,7 +250,9 @@ TEST(KdTreeTest, NearestFromFollowsMovingQueries) {
       hint = tree.NearestFrom(q, hint, 0.01, &d2);
       const int nn = tree.Nearest(q, 0.01, &want);
       ASSERT_EQ(hint >= 0, nn >= 0);
-      if (nn >= 0) EXPECT_EQ(d2, want);
+      if (nn >= 0) {
+        EXPECT_EQ(d2, want);
+      }
     }
   }
 }
@@ -231,7 +281,8 @@ TEST(KdTreeTest, NonFinitePointsAndQueries) {
   std::mt19937_64 rng(4);
   Eigen::Matrix3Xd points = RandomCloud(rng, 200);
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  for (int i = 0; i < 200; i += 7) points(i % 3, i) = i % 2 ? nan : std::numeric_limits<double>::infinity();
+  for (int i = 0; i < 200; i += 7)
+    points(i % 3, i) = i % 2 ? nan : std::numeric_limits<double>::infinity();
   const KdTree tree(points, 5);
   EXPECT_EQ(tree.size(), 200u - 29u);
   for (int t = 0; t < 50; ++t) {

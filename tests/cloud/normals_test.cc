@@ -48,7 +48,8 @@ TEST(NormalsTest, PlaneNormalsFaceTheViewpoint) {
   const Eigen::Vector3d a = m.unitOrthogonal(), b = m.cross(a);
   PointSet s;
   s.positions.resize(3, 3000);
-  for (int i = 0; i < 3000; ++i) s.positions.col(i) = Eigen::Vector3d(0, 0, 5) + u(rng) * a + u(rng) * b;
+  for (int i = 0; i < 3000; ++i)
+    s.positions.col(i) = Eigen::Vector3d(0, 0, 5) + u(rng) * a + u(rng) * b;
   Eigen::VectorXf variation;
   NormalOptions options;
   ASSERT_TRUE(EstimateNormals(&s, options, &variation).ok());
@@ -148,7 +149,7 @@ TEST(NormalsTest, CylinderCurvatures) {
   NormalOptions options;
   options.k = 40;
   ASSERT_TRUE(EstimateNormals(&s, options).ok());  // inwards (viewpoint on the axis)
-  s.normals = -s.normals;                         // outwards
+  s.normals = -s.normals;                          // outwards
   const StatusOr<Curvatures> c = PrincipalCurvatures(s, options);
   ASSERT_TRUE(c.ok()) << c.status().ToString();
   int checked = 0;

@@ -4,19 +4,26 @@
 //
 // One pass over the source per iteration: transform each point by the
 // current pose, find its nearest target point within the correspondence
-// distance (the previous correspondence, moved, gives the k-d tree search a
-// tight starting bound), and accumulate the normal equations of the update.
-// The pass runs in blocks on ParallelFor; each block has its own
-// accumulator, summed in block order, so the result does not depend on the
-// number of threads.
+// distance, and accumulate the normal equations of the update. The pass
+// runs in blocks on ParallelFor; each block has its own accumulator, summed
+// in block order, so the result does not depend on the number of threads.
+//
+// The pass reuses the previous one's answers without changing any: once the
+// pose moves little, each search starts at the previous correspondence;
+// once it has all but stopped, most searches are skipped: a point whose
+// nearest target point was separated from the second nearest by a gap keeps
+// that nearest point while it moves less than half the gap (and a point
+// without a correspondence stays without one while it moves less than its
+// excess distance). The update's motion is bounded at the source's box
+// corners each iteration.
+#include "percept/cloud/registration.h"
+
 #include <Eigen/Core>
 #include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 #include <algorithm>
 #include <chrono>
-#include <cstdio>
-#include <cstdlib>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -29,7 +36,6 @@
 #include "percept/cloud/filter.h"
 #include "percept/cloud/kdtree.h"
 #include "percept/cloud/normals.h"
-#include "percept/cloud/registration.h"
 #include "percept/core/parallel.h"
 
 namespace percept::cloud {
@@ -42,6 +48,14 @@ constexpr size_t kBlock = 1024;  // source points per parallel work item
 // Correspondences per solve: point-to-point needs 3, point-to-plane 6.
 constexpr size_t kMinPointToPoint = 3;
 constexpr size_t kMinPointToPlane = 6;
+// What a pass reuses (see Reuse), by how far the last update moved the
+// source, as a fraction of the inlier RMSE: hints below kHintMotion, margins
+// below kMarginMotion. Margins wait until the pose has all but stopped:
+// Open3D's default stopping rule (which is ours) usually ends the run
+// before, so they serve runs continued past convergence (fixed iteration
+// counts, tight criteria), where they make each pass several times cheaper.
+constexpr double kHintMotion = 0.25;
+constexpr double kMarginMotion = 1e-2;
 
 std::string Num(double v) {
   std::ostringstream s;
@@ -142,7 +156,8 @@ struct Level {
   KdTree tree;
   double max_distance = 0;
   Eigen::Vector3d centre = Eigen::Vector3d::Zero();  // linearisation point
-  double scale = 1;  // RMS distance of the target from the centre
+  double scale = 1;                                  // RMS distance of the target from the centre
+  double eps = 0;  // rounding allowance for proven margins (metres)
 
   Level() = default;
   Level(const Level&) = delete;
@@ -156,9 +171,9 @@ struct alignas(64) Accumulator {
   double sw = 0;  // point-to-point: weighted sums about the centre
   Eigen::Vector3d sp = Eigen::Vector3d::Zero(), sq = Eigen::Vector3d::Zero();
   Eigen::Matrix3d spq = Eigen::Matrix3d::Zero();
-  double sum_d2 = 0;   // over correspondences (unweighted), for the RMSE
-  size_t count = 0;    // correspondences
-  size_t used = 0;     // of them in the normal equations
+  double sum_d2 = 0;  // over correspondences (unweighted), for the RMSE
+  size_t count = 0;   // correspondences
+  size_t used = 0;    // of them in the normal equations
 
   void Add(const Accumulator& o) {
     ata += o.ata;
@@ -173,57 +188,111 @@ struct alignas(64) Accumulator {
   }
 };
 
+// kNothing: every search from the root. kHints: each search starts at the
+// previous correspondence, bounded by its moved distance: cheaper once the
+// pose moves little, dearer while it moves a lot (the pairs are stale, the
+// climbs long). kMargins: as kHints, and most searches are skipped on proven
+// margins; renewing a margin costs a two-nearest search (about twice a
+// search), so this pays only when many passes follow at negligible motion.
+enum class Reuse { kNothing, kHints, kMargins };
+
 struct PassConfig {
   IcpMethod method = IcpMethod::kPointToPlane;  // kGicp: metrics only
   RobustKernel kernel = RobustKernel::kNone;
   double kernel_scale = 1;
   bool equations = true;  // false: metrics only
+  // What a pass reuses from the previous one (see Pass).
+  Reuse reuse = Reuse::kNothing;
+  // A bound on how far any source point moved since the previous pass.
+  double motion = std::numeric_limits<double>::infinity();
   int threads = 1;
 };
 
 // Correspondences of the source moved by (r, t) and, when asked, the normal
-// equations. corr[i] (target index or -1) is read as the starting bound and
-// written; dist[i] receives the squared distance (or -1).
-Accumulator PassImpl(const Level& level, const Eigen::Matrix3d& r, const Eigen::Vector3d& t,
-                 const PassConfig& config, std::vector<int32_t>* corr, std::vector<double>* dist);
+// equations. corr[i] (nearest target index within the distance, or -1) is
+// read and written; dist[i] receives the squared distance (or -1).
+//
+// margin[i] (optional, starts at 0) lets kMargins passes skip searches,
+// exactly: it is a proven bound on how far point i may move before its
+// answer can change. With corr[i] >= 0 it is half the gap between the
+// nearest and the second nearest target distance (the nearest cannot change
+// while the point moves less); with corr[i] < 0 it is how far beyond the
+// correspondence distance the nearest target point lies. Each pass spends
+// config.motion (a bound on every point's displacement since the previous
+// pass) of it; when it runs out the point is searched again, for its two
+// nearest points within twice the distance, which renews it. Other passes
+// reset it to 0.
 Accumulator Pass(const Level& level, const Eigen::Matrix3d& r, const Eigen::Vector3d& t,
-                 const PassConfig& config, std::vector<int32_t>* corr, std::vector<double>* dist) {
-  const auto t0 = std::chrono::steady_clock::now();
-  Accumulator a = PassImpl(level, r, t, config, corr, dist);
-  if (getenv("ICP_TIMING")) fprintf(stderr, "  pass %.2f ms (%zu corr)\n", SecondsSince(t0) * 1e3, a.count);
-  return a;
-}
-Accumulator PassImpl(const Level& level, const Eigen::Matrix3d& r, const Eigen::Vector3d& t,
-                 const PassConfig& config, std::vector<int32_t>* corr, std::vector<double>* dist) {
+                 const PassConfig& config, std::vector<int32_t>* corr, std::vector<double>* dist,
+                 std::vector<double>* margin = nullptr) {
   const size_t n = static_cast<size_t>(level.source->cols());
   const size_t blocks = (n + kBlock - 1) / kBlock;
   std::vector<Accumulator> acc(blocks);
   const double max_d2 = level.max_distance * level.max_distance;
+  const double max_d = level.max_distance;
+  const double eps = level.eps;
   const Eigen::Vector3d c = level.centre;
   const double inv_scale = 1 / level.scale;
   const bool plane = config.method == IcpMethod::kPointToPlane;
   const bool point = config.method == IcpMethod::kPointToPoint;
+  const bool margins = config.reuse == Reuse::kMargins && margin != nullptr;
+  const bool hints = config.reuse != Reuse::kNothing;
   const Eigen::Matrix3Xd& src = *level.source;
   const Eigen::Matrix3Xd& tgt = *level.target;
-  Status ignored = ParallelFor(blocks, config.threads, [&](size_t b, int) {
+  struct Scratch {
+    std::vector<int> idx;
+    std::vector<double> d2;
+  };
+  std::vector<Scratch> scratch(static_cast<size_t>(std::max(1, config.threads)));
+  Status ignored = ParallelFor(blocks, config.threads, [&](size_t b, int worker) {
     // Accumulated on the stack, stored once: blocks of different workers
     // would otherwise share cache lines at their boundaries.
     Accumulator a;
+    Scratch& sc = scratch[static_cast<size_t>(worker)];
     const size_t end = std::min(n, (b + 1) * kBlock);
     for (size_t i = b * kBlock; i < end; ++i) {
-      const Eigen::Vector3d p = r * src.col(static_cast<Eigen::Index>(i)) + t;
-      // The previous correspondence, moved, bounds the search, which starts
-      // at its leaf.
       const int32_t prev = (*corr)[i];
-      double bound = max_d2;
-      if (prev >= 0) {
-        const double pd = (p - tgt.col(prev)).squaredNorm() * (1 + 1e-12);
-        if (pd < bound) bound = pd;
+      if (margins && prev < 0 && (*margin)[i] > config.motion) {
+        (*margin)[i] -= config.motion;  // still provably beyond the distance
+        if (dist != nullptr) (*dist)[i] = -1;
+        continue;
       }
+      const Eigen::Vector3d p = r * src.col(static_cast<Eigen::Index>(i)) + t;
       double d2 = 0;
-      static const double frac = getenv("ICP_HINT") ? atof(getenv("ICP_HINT")) : 1.0;
-      const int j = (prev >= 0 && bound <= frac * max_d2) ? level.tree.NearestFrom(p, prev, bound, &d2)
-                              : level.tree.Nearest(p, bound, &d2);
+      int j = -1;
+      if (margins && (*margin)[i] > config.motion) {
+        // Still provably the nearest.
+        (*margin)[i] -= config.motion;
+        j = prev;
+        d2 = (p - tgt.col(j)).squaredNorm();
+        if (d2 > max_d2) {
+          (*margin)[i] = std::sqrt(d2) * (1 - 1e-12) - max_d - eps;
+          j = -1;
+        }
+      } else if (margins) {
+        // Renew the margin: the two nearest within twice the distance.
+        level.tree.KnnFrom(p, prev, 2, &sc.idx, &sc.d2, 4 * max_d2);
+        if (sc.idx.empty()) {
+          (*margin)[i] = max_d * (1 - 1e-12) - eps;
+        } else if (sc.d2[0] > max_d2) {
+          (*margin)[i] = std::sqrt(sc.d2[0]) * (1 - 1e-12) - max_d - eps;
+        } else {
+          j = sc.idx[0];
+          d2 = sc.d2[0];
+          const double second = sc.idx.size() > 1 ? std::sqrt(sc.d2[1]) : 2 * max_d;
+          (*margin)[i] = 0.5 * (second - std::sqrt(d2)) * (1 - 1e-9) - eps;
+        }
+      } else {
+        if (hints && prev >= 0) {
+          // The previous correspondence, moved, bounds the search, which
+          // starts at its leaf.
+          const double pd = (p - tgt.col(prev)).squaredNorm() * (1 + 1e-12);
+          j = level.tree.NearestFrom(p, prev, std::min(pd, max_d2), &d2);
+        } else {
+          j = level.tree.Nearest(p, max_d2, &d2);
+        }
+        if (margin != nullptr) (*margin)[i] = 0;  // nothing proven
+      }
       (*corr)[i] = j;
       if (dist != nullptr) (*dist)[i] = j < 0 ? -1.0 : d2;
       if (j < 0) continue;
@@ -336,6 +405,10 @@ void SetCentre(Level* level) {
   for (Eigen::Index i = 0; i < n; ++i) s += (t.col(i) - level->centre).squaredNorm();
   level->scale = std::sqrt(s / static_cast<double>(std::max<Eigen::Index>(1, n)));
   if (!(level->scale > 0)) level->scale = 1;
+  // Distances between points of coordinate magnitude m carry rounding errors
+  // of a few ulp(m); margins keep a generous allowance for it.
+  const double magnitude = n > 0 ? t.cwiseAbs().maxCoeff() : 0.0;
+  level->eps = 64 * std::numeric_limits<double>::epsilon() * (magnitude + level->scale);
 }
 
 // Builds one level: voxel 0 keeps full resolution (views, no copies).
@@ -371,8 +444,8 @@ StatusOr<std::unique_ptr<Level>> MakeLevel(const Eigen::Matrix3Xd& source,
     if (m < 3) {
       return FailedPrecondition(
           "point-to-plane ICP needs target normals: the target has none, and they cannot be "
-          "estimated from " + std::to_string(m) + " point" + (m == 1 ? "" : "s") +
-          " (at least 3 are needed)");
+          "estimated from " +
+          std::to_string(m) + " point" + (m == 1 ? "" : "s") + " (at least 3 are needed)");
     }
     PointSet t;
     t.positions = *level->target;
@@ -394,7 +467,7 @@ StatusOr<std::unique_ptr<Level>> MakeLevel(const Eigen::Matrix3Xd& source,
           " target points have one (collinear or duplicated points?); use point_to_point");
     }
   }
-  level->tree = KdTree(*level->target);
+  level->tree = KdTree(*level->target, 12, options.threads);
   SetCentre(level.get());
   return level;
 }
@@ -419,7 +492,8 @@ Metrics MetricsOf(const Accumulator& a, size_t n_source, const std::vector<doubl
     std::nth_element(d.begin(), d.begin() + static_cast<std::ptrdiff_t>(mid), d.end());
     double med = d[mid];
     if (d.size() % 2 == 0) {
-      med = 0.5 * (med + *std::max_element(d.begin(), d.begin() + static_cast<std::ptrdiff_t>(mid)));
+      med =
+          0.5 * (med + *std::max_element(d.begin(), d.begin() + static_cast<std::ptrdiff_t>(mid)));
     }
     m.median = std::sqrt(med);
   }
@@ -473,12 +547,12 @@ RegistrationResult EvaluateRegistration(const PointSet& source, const PointSet& 
   result.method = "evaluate";
   if (source.empty() || target.empty() || !transformation.allFinite() ||
       !(max_correspondence_distance > 0)) {
-    result.failure = source.empty()   ? "the source cloud is empty"
-                     : target.empty() ? "the target cloud is empty"
-                     : !transformation.allFinite()
-                         ? "the transformation is not finite"
-                         : "max_correspondence_distance must be > 0, got " +
-                               Num(max_correspondence_distance);
+    result.failure =
+        source.empty()   ? "the source cloud is empty"
+        : target.empty() ? "the target cloud is empty"
+        : !transformation.allFinite()
+            ? "the transformation is not finite"
+            : "max_correspondence_distance must be > 0, got " + Num(max_correspondence_distance);
     result.time_s = SecondsSince(start);
     return result;
   }
@@ -490,8 +564,7 @@ RegistrationResult EvaluateRegistration(const PointSet& source, const PointSet& 
   level.tree = KdTree(*level.target);
   level.max_distance = max_correspondence_distance;
   const Eigen::Matrix4d local = WorldToLocal(transformation, target.origin);
-  const Metrics m =
-      Evaluate(level, local.topLeftCorner<3, 3>(), local.topRightCorner<3, 1>(), 0);
+  const Metrics m = Evaluate(level, local.topLeftCorner<3, 3>(), local.topRightCorner<3, 1>(), 0);
   FillMetrics(m, min_fitness, max_correspondence_distance,
               static_cast<size_t>(level.source->cols()), &result);
   result.time_s = SecondsSince(start);
@@ -512,7 +585,8 @@ StatusOr<RegistrationResult> Icp(const PointSet& source, const PointSet& target,
   const Eigen::Matrix3d r0 = init.topLeftCorner<3, 3>();
   if ((r0.transpose() * r0 - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-4 ||
       r0.determinant() < 0) {
-    return InvalidArgument("ICP: the initial transform is not rigid (its 3x3 part is not a rotation)");
+    return InvalidArgument(
+        "ICP: the initial transform is not rigid (its 3x3 part is not a rotation)");
   }
   const bool plane = options.method == IcpMethod::kPointToPlane;
   if (IsCancelled(options)) return Cancelled("ICP: cancelled");
@@ -541,22 +615,18 @@ StatusOr<RegistrationResult> Icp(const PointSet& source, const PointSet& target,
   result.method = IcpMethodName(options.method);
   const std::vector<double> levels =
       options.voxel_levels.empty() ? std::vector<double>{0.0} : options.voxel_levels;
-  const double scale = options.kernel_scale > 0 ? options.kernel_scale
-                                                : options.max_correspondence_distance / 3;
+  const double scale =
+      options.kernel_scale > 0 ? options.kernel_scale : options.max_correspondence_distance / 3;
   bool all_converged = true;
   std::unique_ptr<Level> full;  // the full-resolution level, when one was run
   Metrics last;
   bool last_is_full = false;
   for (const double voxel : levels) {
-    const double max_distance =
-        voxel > 0 ? std::max(options.max_correspondence_distance, 2 * voxel)
-                  : options.max_correspondence_distance;
-    const auto tm = std::chrono::steady_clock::now();
-    if (getenv("ICP_TIMING")) fprintf(stderr, " setup %.2f ms\n", SecondsSince(start) * 1e3);
-    PERCEPT_ASSIGN_OR_RETURN(std::unique_ptr<Level> level,
-                             MakeLevel(*src.m, *tgt.m, tgt_normals, plane, voxel, max_distance,
-                                       options));
-    if (getenv("ICP_TIMING")) fprintf(stderr, " level %.2f ms\n", SecondsSince(tm) * 1e3);
+    const double max_distance = voxel > 0 ? std::max(options.max_correspondence_distance, 2 * voxel)
+                                          : options.max_correspondence_distance;
+    PERCEPT_ASSIGN_OR_RETURN(
+        std::unique_ptr<Level> level,
+        MakeLevel(*src.m, *tgt.m, tgt_normals, plane, voxel, max_distance, options));
     const size_t n = static_cast<size_t>(level->source->cols());
     const int threads = ResolveThreads(options.threads, (n + kBlock - 1) / kBlock);
     if (IsCancelled(options)) return Cancelled("ICP: cancelled");
@@ -567,43 +637,52 @@ StatusOr<RegistrationResult> Icp(const PointSet& source, const PointSet& target,
       Eigen::Matrix4d pose = Eigen::Matrix4d::Identity();
       pose.topLeftCorner<3, 3>() = r;
       pose.topRightCorner<3, 1>() = t;
-      PERCEPT_ASSIGN_OR_RETURN(internal::GicpOutcome g,
-                               internal::GicpPcl(*level->source, *level->target, pose,
-                                                 gicp_options));
+      PERCEPT_ASSIGN_OR_RETURN(
+          internal::GicpOutcome g,
+          internal::GicpPcl(*level->source, *level->target, pose, gicp_options));
       r = Orthonormalised(g.transformation.topLeftCorner<3, 3>());
       t = g.transformation.topRightCorner<3, 1>();
       result.iterations += g.iterations;
       converged = g.converged;
     } else {
       std::vector<int32_t> corr(n, -1);
-      std::vector<double> dist(n, -1);
       PassConfig config;
       config.method = options.method;
       config.kernel = options.kernel;
       config.kernel_scale = scale;
       config.threads = threads;
       const size_t min_used = plane ? kMinPointToPlane : kMinPointToPoint;
-      Accumulator a = Pass(*level, r, t, config, &corr, &dist);
+      const Eigen::Vector3d box_lo = level->source->rowwise().minCoeff();
+      const Eigen::Vector3d box_hi = level->source->rowwise().maxCoeff();
+      std::vector<double> margin(n, 0.0);
+      Accumulator a = Pass(*level, r, t, config, &corr, nullptr, &margin);
       Metrics m = MetricsOf(a, n, nullptr);
       for (int it = 0; it < options.max_iterations; ++it) {
         if (IsCancelled(options)) return Cancelled("ICP: cancelled");
         if (a.used < min_used) break;
         Eigen::Matrix3d dr;
         Eigen::Vector3d dt;
-        const bool ok = plane ? SolvePointToPlane(*level, a, &dr, &dt)
-                              : SolvePointToPoint(*level, a, &dr, &dt);
+        const bool ok =
+            plane ? SolvePointToPlane(*level, a, &dr, &dt) : SolvePointToPoint(*level, a, &dr, &dt);
         if (!ok) break;
-        if (getenv("ICP_TIMING")) {
-          // motion of the source bbox corners
-          Eigen::Vector3d lo = level->source->rowwise().minCoeff(), hi = level->source->rowwise().maxCoeff();
-          double mm = 0;
-          for (int c = 0; c < 8; ++c) { Eigen::Vector3d x((c&1)?hi.x():lo.x(), (c&2)?hi.y():lo.y(), (c&4)?hi.z():lo.z()); Eigen::Vector3d p = r * x + t; mm = std::max(mm, (dr * p + dt - p).norm()); }
-          fprintf(stderr, "   motion %.3f mm, rmse %.3f mm\n", mm * 1e3, m.rmse * 1e3);
+        // How far the update moves the source (its box corners bound it),
+        // against the typical residual, decides what the next pass reuses.
+        double motion = 0;
+        for (int c = 0; c < 8; ++c) {
+          const Eigen::Vector3d x((c & 1) ? box_hi.x() : box_lo.x(),
+                                  (c & 2) ? box_hi.y() : box_lo.y(),
+                                  (c & 4) ? box_hi.z() : box_lo.z());
+          const Eigen::Vector3d y = r * x + t;
+          motion = std::max(motion, (dr * y + dt - y).norm());
         }
+        config.reuse = motion < kMarginMotion * m.rmse ? Reuse::kMargins
+                       : motion < kHintMotion * m.rmse ? Reuse::kHints
+                                                       : Reuse::kNothing;
+        config.motion = motion * (1 + 1e-9);
         r = Orthonormalised(dr * r);
         t = dr * t + dt;
         ++result.iterations;
-        a = Pass(*level, r, t, config, &corr, &dist);
+        a = Pass(*level, r, t, config, &corr, nullptr, &margin);
         const Metrics prev = m;
         m = MetricsOf(a, n, nullptr);
         if (std::abs(m.fitness - prev.fitness) < options.relative_fitness &&
@@ -613,6 +692,13 @@ StatusOr<RegistrationResult> Icp(const PointSet& source, const PointSet& target,
         }
       }
       if (voxel == 0) {
+        // The last pass's distances, for the median.
+        std::vector<double> dist(n, -1);
+        for (size_t i = 0; i < n; ++i) {
+          if (corr[i] < 0) continue;
+          const Eigen::Vector3d p = r * level->source->col(static_cast<Eigen::Index>(i)) + t;
+          dist[i] = (p - level->target->col(corr[i])).squaredNorm();
+        }
         last = MetricsOf(a, n, &dist);
         last_is_full = true;
       }
@@ -638,7 +724,6 @@ StatusOr<RegistrationResult> Icp(const PointSet& source, const PointSet& target,
   result.converged = all_converged;
   FillMetrics(last, options.min_fitness, options.max_correspondence_distance, n_source, &result);
   result.time_s = SecondsSince(start);
-  if (getenv("ICP_TIMING")) fprintf(stderr, " total %.2f ms\n", result.time_s * 1e3);
   return result;
 }
 

@@ -5,6 +5,8 @@
 #include <limits>
 #include <utility>
 
+#include "percept/core/parallel.h"
+
 namespace percept::cloud {
 
 // Bounds computed by add/subtract of squares (the incremental cell distance)
@@ -12,11 +14,20 @@ namespace percept::cloud {
 // so that a point at exactly the bound is never missed.
 constexpr double kPruneSlack = 1 + 1e-12;
 
-// The searches. Each descends into the child on the query's side first, then
-// visits the far child only when the (incrementally updated) squared
-// distance from the query to the far cell is within the current bound
-// (Arya & Mount): `off[d]` is the query's offset from the current cell along
-// dimension d (0 inside), `rd` the sum of their squares.
+// Layout: points in tree order, xyz interleaved (coords_), leaves of at
+// most leaf_size contiguous points; nodes depth first (left child = next
+// node); each node keeps its cell (the region its splits bound) and the
+// tight box of its points.
+//
+// The searches. Top down, each descends into the child on the query's side
+// first and visits the far child only when the (incrementally updated)
+// squared distance from the query to the far cell is within the current
+// bound (Arya & Mount: `off[d]` is the query's offset from the current cell
+// along dimension d, 0 inside, `rd` the sum of their squares) and, for inner
+// nodes, so is the distance to the far child's point box. The hinted
+// searches (NearestFrom, KnnFrom) go bottom up instead: the hint's leaf
+// first, then each ancestor's other child, stopping as soon as the ball of
+// the current bound lies inside the cell reached.
 class KdTreeSearch {
  public:
   using Node = KdTree::Node;
@@ -96,13 +107,62 @@ class KdTreeSearch {
     s->best = best;
   }
 
-  // A bounded max-heap of (dist_sq, tree position): the k best so far.
+  // The k best (dist_sq, tree position) so far: a sorted array for small k
+  // (insertion shifts a few entries), a bounded max-heap for large k.
   struct KnnState {
+    static constexpr size_t kSortedUpTo = 64;
     const double* q;
     size_t k;
     double max_dist_sq;
-    std::vector<std::pair<double, int32_t>>* heap;
-    double Bound() const { return heap->size() < k ? max_dist_sq : heap->front().first; }
+    std::vector<std::pair<double, int32_t>>* best;
+    bool sorted = true;
+    double worst = 0;  // the k-th distance once k are known
+
+    KnnState(const double* query, size_t count, double limit,
+             std::vector<std::pair<double, int32_t>>* storage)
+        : q(query), k(count), max_dist_sq(limit), best(storage), sorted(count <= kSortedUpTo) {
+      best->clear();
+      best->reserve(k);
+    }
+    double Bound() const { return best->size() < k ? max_dist_sq : worst; }
+    void Offer(double d2, int32_t i) {
+      std::vector<std::pair<double, int32_t>>& b = *best;
+      if (b.size() < k) {
+        if (!(d2 <= max_dist_sq)) return;
+        if (sorted) {
+          size_t pos = b.size();
+          b.emplace_back();
+          while (pos > 0 && b[pos - 1].first > d2) {
+            b[pos] = b[pos - 1];
+            --pos;
+          }
+          b[pos] = {d2, i};
+        } else {
+          b.emplace_back(d2, i);
+          std::push_heap(b.begin(), b.end());
+        }
+        if (b.size() == k) worst = sorted ? b.back().first : b.front().first;
+      } else if (d2 < worst) {
+        if (sorted) {
+          size_t pos = k - 1;
+          while (pos > 0 && b[pos - 1].first > d2) {
+            b[pos] = b[pos - 1];
+            --pos;
+          }
+          b[pos] = {d2, i};
+          worst = b.back().first;
+        } else {
+          std::pop_heap(b.begin(), b.end());
+          b.back() = {d2, i};
+          std::push_heap(b.begin(), b.end());
+          worst = b.front().first;
+        }
+      }
+    }
+    // Closest first.
+    void Finish() {
+      if (!sorted) std::sort_heap(best->begin(), best->end());
+    }
   };
 
   static void Knn(const KdTree& t, int32_t ni, double rd, double* off, KnnState* s) {
@@ -112,16 +172,7 @@ class KdTreeSearch {
       for (int32_t i = n.a; i < n.b; ++i, c += 3) {
         const double dx = c[0] - s->q[0], dy = c[1] - s->q[1], dz = c[2] - s->q[2];
         const double d2 = dx * dx + dy * dy + dz * dz;
-        if (s->heap->size() < s->k) {
-          if (d2 <= s->max_dist_sq) {
-            s->heap->emplace_back(d2, i);
-            std::push_heap(s->heap->begin(), s->heap->end());
-          }
-        } else if (d2 < s->heap->front().first) {
-          std::pop_heap(s->heap->begin(), s->heap->end());
-          s->heap->back() = {d2, i};
-          std::push_heap(s->heap->begin(), s->heap->end());
-        }
+        if (d2 <= s->Bound()) s->Offer(d2, i);
       }
       return;
     }
@@ -169,7 +220,8 @@ class KdTreeSearch {
     const double old = off[d];
     const double far_rd = rd - old * old + diff * diff;
     if (far_rd > s->r2 * kPruneSlack) return;
-    if (t.nodes_[far_child].dim >= 0 && BoxDistance(t, far_child, s->q) > s->r2 * kPruneSlack) return;
+    if (t.nodes_[far_child].dim >= 0 && BoxDistance(t, far_child, s->q) > s->r2 * kPruneSlack)
+      return;
     off[d] = diff;
     Radius(t, far_child, far_rd, off, s);
     off[d] = old;
@@ -230,7 +282,34 @@ struct KdTree::BuildPoint {
   int32_t index;
 };
 
-KdTree::KdTree(const Eigen::Matrix3Xd& points, int leaf_size) {
+struct KdTree::BuildOutput {
+  std::vector<Node> nodes;
+  std::vector<double> cells, boxes;
+
+  void Reserve(size_t n) {
+    nodes.reserve(n);
+    cells.reserve(6 * n);
+    boxes.reserve(6 * n);
+  }
+  // Appends `sub` (built with local indices, its root's parent -1) below
+  // node `parent`; returns the index of sub's root.
+  int32_t Append(const BuildOutput& sub, int32_t parent) {
+    const int32_t offset = static_cast<int32_t>(nodes.size());
+    for (Node node : sub.nodes) {
+      if (node.dim >= 0) node.a += offset;  // the right child
+      node.parent = node.parent < 0 ? parent : node.parent + offset;
+      nodes.push_back(node);
+    }
+    cells.insert(cells.end(), sub.cells.begin(), sub.cells.end());
+    boxes.insert(boxes.end(), sub.boxes.begin(), sub.boxes.end());
+    return offset;
+  }
+};
+
+// Subtrees at least this large are built on their own thread.
+constexpr int32_t kParallelBuildMin = 8192;
+
+KdTree::KdTree(const Eigen::Matrix3Xd& points, int leaf_size, int threads) {
   leaf_size = std::max(1, leaf_size);
   const double* data = points.data();
   const int32_t n_all = static_cast<int32_t>(points.cols());
@@ -246,12 +325,15 @@ KdTree::KdTree(const Eigen::Matrix3Xd& points, int leaf_size) {
   }
   num_points_ = build.size();
   if (num_points_ == 0) return;
-  nodes_.reserve(4 * num_points_ / static_cast<size_t>(leaf_size) + 1);
-  cells_.reserve(6 * nodes_.capacity());
-  boxes_.reserve(6 * nodes_.capacity());
+  BuildOutput out;
+  out.Reserve(4 * num_points_ / static_cast<size_t>(leaf_size) + 1);
   const double inf = std::numeric_limits<double>::infinity();
   const double root_cell[6] = {-inf, -inf, -inf, inf, inf, inf};
-  Build(build.data(), 0, static_cast<int32_t>(num_points_), leaf_size, -1, root_cell);
+  Build(build.data(), 0, static_cast<int32_t>(num_points_), leaf_size, -1, root_cell,
+        ResolveThreads(threads, num_points_ / kParallelBuildMin), &out);
+  nodes_ = std::move(out.nodes);
+  cells_ = std::move(out.cells);
+  boxes_ = std::move(out.boxes);
   leaf_of_.assign(static_cast<size_t>(n_all), -1);
   for (size_t ni = 0; ni < nodes_.size(); ++ni) {
     const Node& node = nodes_[ni];
@@ -277,11 +359,11 @@ KdTree::KdTree(const Eigen::Matrix3Xd& points, int leaf_size) {
 }
 
 int32_t KdTree::Build(BuildPoint* points, int32_t begin, int32_t end, int leaf_size,
-                      int32_t parent, const double* cell) {
-  const int32_t index = static_cast<int32_t>(nodes_.size());
-  nodes_.emplace_back();
-  nodes_.back().parent = parent;
-  cells_.insert(cells_.end(), cell, cell + 6);
+                      int32_t parent, const double* cell, int threads, BuildOutput* out) {
+  const int32_t index = static_cast<int32_t>(out->nodes.size());
+  out->nodes.emplace_back();
+  out->nodes.back().parent = parent;
+  out->cells.insert(out->cells.end(), cell, cell + 6);
   double lo[3], hi[3];
   for (int d = 0; d < 3; ++d) {
     lo[d] = std::numeric_limits<double>::infinity();
@@ -294,15 +376,15 @@ int32_t KdTree::Build(BuildPoint* points, int32_t begin, int32_t end, int leaf_s
       hi[d] = std::max(hi[d], p[d]);
     }
   }
-  boxes_.insert(boxes_.end(), lo, lo + 3);
-  boxes_.insert(boxes_.end(), hi, hi + 3);
+  out->boxes.insert(out->boxes.end(), lo, lo + 3);
+  out->boxes.insert(out->boxes.end(), hi, hi + 3);
   int dim = 0;
   for (int d = 1; d < 3; ++d) {
     if (hi[d] - lo[d] > hi[dim] - lo[dim]) dim = d;
   }
   // A leaf when small enough, or when every point is the same (duplicates).
   if (end - begin <= leaf_size || !(hi[dim] > lo[dim])) {
-    Node& node = nodes_[index];
+    Node& node = out->nodes[index];
     node.dim = -1;
     node.a = begin;
     node.b = end;
@@ -312,14 +394,34 @@ int32_t KdTree::Build(BuildPoint* points, int32_t begin, int32_t end, int leaf_s
   std::nth_element(points + begin, points + mid, points + end,
                    [dim](const BuildPoint& x, const BuildPoint& y) { return x.p[dim] < y.p[dim]; });
   const double split = points[mid].p[dim];
-  double child_cell[6];
-  std::copy(cell, cell + 6, child_cell);
-  child_cell[3 + dim] = split;  // left: coordinate <= split
-  Build(points, begin, mid, leaf_size, index, child_cell);  // the left child is index + 1
-  std::copy(cell, cell + 6, child_cell);
-  child_cell[dim] = split;  // right: coordinate >= split
-  const int32_t right = Build(points, mid, end, leaf_size, index, child_cell);
-  Node& node = nodes_[index];  // not held across the recursion (reallocation)
+  double left_cell[6], right_cell[6];
+  std::copy(cell, cell + 6, left_cell);
+  std::copy(cell, cell + 6, right_cell);
+  left_cell[3 + dim] = split;  // left: coordinate <= split
+  right_cell[dim] = split;     // right: coordinate >= split
+  int32_t right = -1;
+  if (threads >= 2 && end - begin >= 2 * kParallelBuildMin) {
+    // The two halves on two threads, into their own outputs, then appended
+    // in depth-first order: the same tree as the sequential build.
+    BuildOutput halves[2];
+    const int split_threads[2] = {threads / 2, threads - threads / 2};
+    const Status status = ParallelFor(2, 2, [&](size_t k, int) {
+      halves[k].Reserve(static_cast<size_t>(4 * (end - begin) / (2 * leaf_size) + 1));
+      if (k == 0) {
+        Build(points, begin, mid, leaf_size, -1, left_cell, split_threads[0], &halves[0]);
+      } else {
+        Build(points, mid, end, leaf_size, -1, right_cell, split_threads[1], &halves[1]);
+      }
+      return Status::Ok();
+    });
+    (void)status;  // the builds never fail
+    out->Append(halves[0], index);  // at index + 1
+    right = out->Append(halves[1], index);
+  } else {
+    Build(points, begin, mid, leaf_size, index, left_cell, 1, out);  // at index + 1
+    right = Build(points, mid, end, leaf_size, index, right_cell, 1, out);
+  }
+  Node& node = out->nodes[index];  // not held across the recursion (reallocation)
   node.dim = dim;
   node.split = split;
   node.a = right;
@@ -373,16 +475,51 @@ void KdTree::Knn(const Eigen::Vector3d& query, int k, std::vector<int>* indices,
   double off[3];
   const double rd = KdTreeSearch::RootDistance(*this, q, off);
   if (rd > max_dist_sq * kPruneSlack) return;
-  thread_local std::vector<std::pair<double, int32_t>> heap;
-  heap.clear();
+  thread_local std::vector<std::pair<double, int32_t>> best;
   const size_t kk = std::min(static_cast<size_t>(k), num_points_);
-  heap.reserve(kk);
-  KdTreeSearch::KnnState s{q, kk, max_dist_sq, &heap};
+  KdTreeSearch::KnnState s(q, kk, max_dist_sq, &best);
   KdTreeSearch::Knn(*this, 0, rd, off, &s);
-  std::sort_heap(heap.begin(), heap.end());
-  indices->reserve(heap.size());
-  dist_sq->reserve(heap.size());
-  for (const auto& [d2, i] : heap) {
+  s.Finish();
+  indices->reserve(best.size());
+  dist_sq->reserve(best.size());
+  for (const auto& [d2, i] : best) {
+    indices->push_back(order_[i]);
+    dist_sq->push_back(d2);
+  }
+}
+
+void KdTree::KnnFrom(const Eigen::Vector3d& query, int hint, int k, std::vector<int>* indices,
+                     std::vector<double>* dist_sq, double max_dist_sq) const {
+  if (hint < 0 || static_cast<size_t>(hint) >= leaf_of_.size() || leaf_of_[hint] < 0) {
+    Knn(query, k, indices, dist_sq, max_dist_sq);
+    return;
+  }
+  indices->clear();
+  dist_sq->clear();
+  if (num_points_ == 0 || k <= 0 || !query.allFinite() || !(max_dist_sq >= 0)) return;
+  const double* q = query.data();
+  thread_local std::vector<std::pair<double, int32_t>> best;
+  const size_t kk = std::min(static_cast<size_t>(k), num_points_);
+  KdTreeSearch::KnnState s(q, kk, max_dist_sq, &best);
+  // Bottom up from the hint's leaf, as in NearestFrom, with the k-th best
+  // distance (or the limit, while fewer are known) as the ball.
+  int32_t ni = leaf_of_[hint];
+  double off[3] = {0, 0, 0};
+  KdTreeSearch::Knn(*this, ni, 0, off, &s);  // a leaf: scanned
+  while (nodes_[ni].parent >= 0 && !KdTreeSearch::BallInCell(*this, ni, q, s.Bound())) {
+    const int32_t parent = nodes_[ni].parent;
+    const int32_t sibling = ni == parent + 1 ? nodes_[parent].a : parent + 1;
+    const double rd = KdTreeSearch::CellDistance(*this, sibling, q, off);
+    const double bound = s.Bound() * kPruneSlack;
+    if (rd <= bound && KdTreeSearch::BoxDistance(*this, sibling, q) <= bound) {
+      KdTreeSearch::Knn(*this, sibling, rd, off, &s);
+    }
+    ni = parent;
+  }
+  s.Finish();
+  indices->reserve(best.size());
+  dist_sq->reserve(best.size());
+  for (const auto& [d2, i] : best) {
     indices->push_back(order_[i]);
     dist_sq->push_back(d2);
   }

@@ -20,13 +20,14 @@ namespace {
 constexpr size_t kBlock = 256;  // points per parallel work item
 constexpr float kNanF = std::numeric_limits<float>::quiet_NaN();
 
-// The neighbourhood of a point: kNN, or the hybrid radius search capped at k.
-void Neighbours(const KdTree& tree, const Eigen::Vector3d& p, const NormalOptions& options,
+// The neighbourhood of point i (at p, in the tree): kNN, or the hybrid
+// radius search capped at k (Open3D's), started from the point's own leaf.
+void Neighbours(const KdTree& tree, const Eigen::Vector3d& p, int i, const NormalOptions& options,
                 std::vector<int>* idx, std::vector<double>* d2) {
   if (options.radius > 0) {
-    tree.Radius(p, options.radius, idx, d2, /*sorted=*/false, options.k);
+    tree.KnnFrom(p, i, options.k, idx, d2, options.radius * options.radius);
   } else {
-    tree.Knn(p, options.k, idx, d2);
+    tree.KnnFrom(p, i, options.k, idx, d2);
   }
 }
 
@@ -64,8 +65,7 @@ Status EstimateNormals(PointSet* points, const NormalOptions& options,
   if (n == 0) return Status::Ok();
   const KdTree tree(points->positions);
   // The viewpoint in the cloud's local frame.
-  const Eigen::Vector3d view =
-      options.viewpoint.value_or(Eigen::Vector3d::Zero()) - points->origin;
+  const Eigen::Vector3d view = options.viewpoint.value_or(Eigen::Vector3d::Zero()) - points->origin;
   const size_t blocks = (n + kBlock - 1) / kBlock;
   const int threads = ResolveThreads(options.threads, blocks);
   std::vector<Scratch> scratch(static_cast<size_t>(threads));
@@ -79,7 +79,7 @@ Status EstimateNormals(PointSet* points, const NormalOptions& options,
       float variation = kNanF;
       const Eigen::Vector3d p = pos.col(ii);
       if (p.allFinite()) {
-        Neighbours(tree, p, options, &s.idx, &s.d2);
+        Neighbours(tree, p, static_cast<int>(i), options, &s.idx, &s.d2);
         if (s.idx.size() >= 3) {
           // Covariance about the neighbourhood mean, relative to p (exact
           // for large coordinates).
@@ -141,7 +141,7 @@ StatusOr<Curvatures> PrincipalCurvatures(const PointSet& points, const NormalOpt
       const Eigen::Vector3d p = pos.col(ii);
       const Eigen::Vector3d nz = points.normals.col(ii).cast<double>();
       if (!p.allFinite() || !nz.allFinite() || !(nz.norm() > 0.5)) continue;
-      Neighbours(tree, p, options, &s.idx, &s.d2);
+      Neighbours(tree, p, static_cast<int>(i), options, &s.idx, &s.d2);
       if (s.idx.size() < 6) continue;
       // Tangent frame (u, v, w): w is the normal.
       const Eigen::Vector3d w = nz.normalized();

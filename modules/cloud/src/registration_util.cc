@@ -1,5 +1,7 @@
 // Names, option checks, transform errors and transform files of
 // registration.h (the algorithms are in icp.cc and pcl_registration.cc).
+#include "percept/cloud/registration.h"
+
 #include <Eigen/Core>
 #include <algorithm>
 #include <charconv>
@@ -8,7 +10,6 @@
 #include <string>
 #include <vector>
 
-#include "percept/cloud/registration.h"
 #include "percept/core/atomic_file.h"
 #include "percept/core/strings.h"
 
@@ -37,15 +38,19 @@ StatusOr<E> FromName(const std::string& what, const std::string& name,
 }  // namespace
 
 StatusOr<IcpMethod> IcpMethodFromName(const std::string& name) {
-  return FromName<IcpMethod>("ICP method", name, {"point_to_point", "point_to_plane", "gicp"},
-                             {IcpMethod::kPointToPoint, IcpMethod::kPointToPlane, IcpMethod::kGicp});
+  return FromName<IcpMethod>(
+      "ICP method", name, {"point_to_point", "point_to_plane", "gicp"},
+      {IcpMethod::kPointToPoint, IcpMethod::kPointToPlane, IcpMethod::kGicp});
 }
 
 const char* IcpMethodName(IcpMethod method) {
   switch (method) {
-    case IcpMethod::kPointToPoint: return "point_to_point";
-    case IcpMethod::kPointToPlane: return "point_to_plane";
-    case IcpMethod::kGicp: return "gicp";
+    case IcpMethod::kPointToPoint:
+      return "point_to_point";
+    case IcpMethod::kPointToPlane:
+      return "point_to_plane";
+    case IcpMethod::kGicp:
+      return "gicp";
   }
   return "unknown";
 }
@@ -57,17 +62,21 @@ StatusOr<RobustKernel> RobustKernelFromName(const std::string& name) {
 
 const char* RobustKernelName(RobustKernel kernel) {
   switch (kernel) {
-    case RobustKernel::kNone: return "none";
-    case RobustKernel::kHuber: return "huber";
-    case RobustKernel::kTukey: return "tukey";
+    case RobustKernel::kNone:
+      return "none";
+    case RobustKernel::kHuber:
+      return "huber";
+    case RobustKernel::kTukey:
+      return "tukey";
   }
   return "unknown";
 }
 
 Status IcpOptions::Check() const {
   if (!(max_correspondence_distance > 0) || !std::isfinite(max_correspondence_distance)) {
-    return InvalidArgument("IcpOptions.max_correspondence_distance must be a finite value > 0 (metres), got " +
-                           Num(max_correspondence_distance));
+    return InvalidArgument(
+        "IcpOptions.max_correspondence_distance must be a finite value > 0 (metres), got " +
+        Num(max_correspondence_distance));
   }
   if (max_iterations < 1) {
     return InvalidArgument("IcpOptions.max_iterations must be >= 1, got " +
@@ -78,8 +87,10 @@ Status IcpOptions::Check() const {
                            Num(relative_fitness) + " and " + Num(relative_rmse));
   }
   if (!(kernel_scale >= 0) || !std::isfinite(kernel_scale)) {
-    return InvalidArgument("IcpOptions.kernel_scale must be a finite value >= 0 (0: max_correspondence_distance / 3), got " +
-                           Num(kernel_scale));
+    return InvalidArgument(
+        "IcpOptions.kernel_scale must be a finite value >= 0 (0: max_correspondence_distance / 3), "
+        "got " +
+        Num(kernel_scale));
   }
   for (size_t i = 0; i < voxel_levels.size(); ++i) {
     const double v = voxel_levels[i];
@@ -89,9 +100,10 @@ Status IcpOptions::Check() const {
                              Num(v));
     }
     if (i > 0 && !(v < voxel_levels[i - 1])) {
-      return InvalidArgument("IcpOptions.voxel_levels must be strictly decreasing (coarse to fine), "
-                             "but entry " + std::to_string(i) + " (" + Num(v) + ") follows " +
-                             Num(voxel_levels[i - 1]));
+      return InvalidArgument(
+          "IcpOptions.voxel_levels must be strictly decreasing (coarse to fine), "
+          "but entry " +
+          std::to_string(i) + " (" + Num(v) + ") follows " + Num(voxel_levels[i - 1]));
     }
   }
   if (normal_neighbors < 3) {
@@ -112,7 +124,8 @@ double RotationErrorDeg(const Eigen::Matrix4d& a, const Eigen::Matrix4d& b) {
   const Eigen::Matrix3d r = a.topLeftCorner<3, 3>() * b.topLeftCorner<3, 3>().transpose();
   // atan2 of sin and cos of the angle: accurate for small angles too, unlike
   // acos((trace - 1) / 2).
-  const double sin2 = Eigen::Vector3d(r(2, 1) - r(1, 2), r(0, 2) - r(2, 0), r(1, 0) - r(0, 1)).norm();
+  const double sin2 =
+      Eigen::Vector3d(r(2, 1) - r(1, 2), r(0, 2) - r(2, 0), r(1, 0) - r(0, 1)).norm();
   const double cos2 = r.trace() - 1;
   return std::atan2(sin2, cos2) * 180.0 / M_PI;
 }
@@ -161,7 +174,8 @@ StatusOr<Eigen::Matrix4d> ReadTransform(const std::string& path) {
       if (ec != std::errc() || end != token.data() + token.size()) {
         return ParseError(where + ": expected a number, found '" + token + "'");
       }
-      if (!std::isfinite(v)) return ParseError(where + ": expected a finite number, found '" + token + "'");
+      if (!std::isfinite(v))
+        return ParseError(where + ": expected a finite number, found '" + token + "'");
       values.emplace_back(v, i + 1);
       i = j;
     }

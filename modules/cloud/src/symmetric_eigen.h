@@ -29,7 +29,8 @@ inline void SymmetricEigen3(const Eigen::Matrix3d& m, Eigen::Vector3d* values,
         if (apq == 0) continue;
         // Rotation in the (p, q) plane that zeroes a(p, q).
         const double theta = (a(q, q) - a(p, p)) / (2 * apq);
-        const double t = (theta >= 0 ? 1.0 : -1.0) / (std::abs(theta) + std::sqrt(theta * theta + 1));
+        const double t =
+            (theta >= 0 ? 1.0 : -1.0) / (std::abs(theta) + std::sqrt(theta * theta + 1));
         const double c = 1 / std::sqrt(t * t + 1);
         const double s = t * c;
         for (int k = 0; k < 3; ++k) {  // a = a * G

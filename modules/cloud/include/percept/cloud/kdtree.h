@@ -15,8 +15,10 @@ class KdTree {
  public:
   KdTree() = default;
   // Copies the points (columns); indices returned by queries are column
-  // indices into `points`. Non-finite points are never returned.
-  explicit KdTree(const Eigen::Matrix3Xd& points, int leaf_size = 12);
+  // indices into `points`. Non-finite points are never returned. `threads`
+  // (0 = all cores) build the upper subtrees in parallel; the tree is the
+  // same for any count.
+  explicit KdTree(const Eigen::Matrix3Xd& points, int leaf_size = 12, int threads = 1);
 
   // The number of (finite) points indexed.
   size_t size() const { return num_points_; }
@@ -39,6 +41,13 @@ class KdTree {
            std::vector<double>* dist_sq,
            double max_dist_sq = std::numeric_limits<double>::infinity()) const;
 
+  // The same answer as Knn, starting at the leaf of point `hint` as
+  // NearestFrom does: faster when the query is near the hint (e.g. the
+  // neighbours of a point of the tree itself, with hint = that point).
+  void KnnFrom(const Eigen::Vector3d& query, int hint, int k, std::vector<int>* indices,
+               std::vector<double>* dist_sq,
+               double max_dist_sq = std::numeric_limits<double>::infinity()) const;
+
   // Every point within `radius` (inclusive), in no particular order unless
   // `sorted`. At most `max_results` when that is > 0 (then the closest ones,
   // sorted).
@@ -56,9 +65,10 @@ class KdTree {
     int32_t b = 0;      // leaf: end into coords_
     int32_t parent = -1;
   };
-  struct BuildPoint;  // a point and its column, while building
-  int32_t Build(BuildPoint* points, int32_t begin, int32_t end, int leaf_size, int32_t parent,
-                const double* cell);
+  struct BuildPoint;   // a point and its column, while building
+  struct BuildOutput;  // nodes, cells and boxes of a (sub)tree being built
+  static int32_t Build(BuildPoint* points, int32_t begin, int32_t end, int leaf_size,
+                       int32_t parent, const double* cell, int threads, BuildOutput* out);
 
   size_t num_points_ = 0;        // finite points indexed
   std::vector<Node> nodes_;
