@@ -5,6 +5,7 @@
 add_executable(icp_bench EXCLUDE_FROM_ALL icp_bench.cc)
 target_link_libraries(icp_bench PRIVATE percept_cloud percept_core ${PCL_LIBRARIES})
 target_include_directories(icp_bench SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_include_directories(icp_bench PRIVATE ${CMAKE_SOURCE_DIR}/tests)
 target_compile_definitions(icp_bench PRIVATE ${PCL_DEFINITIONS})
 
 # global_vs_open3d.sh: percept's GlobalRegistration (FPFH + RANSAC) on the

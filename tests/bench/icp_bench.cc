@@ -45,6 +45,7 @@
 #include <string>
 #include <vector>
 
+#include "bunny_data.h"
 #include "percept/cloud/io.h"
 #include "percept/cloud/normals.h"
 #include "percept/cloud/registration.h"
@@ -58,26 +59,6 @@ namespace cloud = percept::cloud;
 [[noreturn]] void Die(const std::string& message) {
   std::fprintf(stderr, "icp_bench: %s\n", message.c_str());
   std::exit(1);
-}
-
-std::map<std::string, Eigen::Matrix4d> ReadScanPoses(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) Die("cannot read " + path);
-  std::map<std::string, Eigen::Matrix4d> poses;
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream s(line);
-    std::string name;
-    Eigen::Matrix4d m;
-    s >> name;
-    for (int r = 0; r < 4; ++r)
-      for (int c = 0; c < 4; ++c) s >> m(r, c);
-    if (!s) Die(path + ": bad line '" + line + "'");
-    if (name.size() > 4 && name.substr(name.size() - 4) == ".ply") name.resize(name.size() - 4);
-    poses[name] = m;
-  }
-  return poses;
 }
 
 PointSet LoadWithNormals(const std::string& path) {
@@ -107,21 +88,6 @@ pcl::PointCloud<pcl::PointNormal>::Ptr ToPcl(const PointSet& p) {
     out->push_back(q);
   }
   return out;
-}
-
-// The ground truth moved by ANGLE_DEG about a random axis through `centre`
-// and OFFSET_M in a random direction.
-Eigen::Matrix4d Perturbed(const Eigen::Matrix4d& truth, const Eigen::Vector3d& centre,
-                          double angle_deg, double offset, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::normal_distribution<double> g(0, 1);
-  const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
-  const Eigen::Vector3d dir = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
-  const Eigen::Matrix3d r = Eigen::AngleAxisd(angle_deg * M_PI / 180, axis).toRotationMatrix();
-  Eigen::Matrix4d p = Eigen::Matrix4d::Identity();
-  p.topLeftCorner<3, 3>() = r;
-  p.topRightCorner<3, 1>() = centre - r * centre + offset * dir;
-  return p * truth;
 }
 
 struct Run {
@@ -219,7 +185,7 @@ int main(int argc, char** argv) {
   const double angle = std::atof(argv[7]);
   const double offset = std::atof(argv[8]);
   const std::map<std::string, Eigen::Matrix4d> scan_poses =
-      ReadScanPoses(dir + "/scan_to_common_4x4.txt");
+      percept::test::ReadBunnyScanToCommon(dir + "/scan_to_common_4x4.txt");
   std::map<std::string, PointSet> scans;
   std::ofstream starts(out + "/starts.txt");
   bool warmed = false;
@@ -250,7 +216,7 @@ int main(int argc, char** argv) {
     }
     for (int seed = 1; seed <= seeds; ++seed) {
       const Eigen::Matrix4d start =
-          Perturbed(truth, centre, angle, offset, static_cast<uint32_t>(seed));
+          percept::test::PerturbedPose(truth, centre, angle, offset, static_cast<uint32_t>(seed));
       starts << sn << ' ' << tn << ' ' << seed;
       starts.precision(17);
       for (const Eigen::Matrix4d* m : {&truth, &start})

@@ -14,6 +14,7 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "bunny_data.h"
 #include "percept/cloud/io.h"
 #include "percept/cloud/registration.h"
 #include "percept/core/point_set.h"
@@ -36,19 +37,12 @@ double TransErr(const Eigen::Matrix4d& a, const Eigen::Matrix4d& b) {
   return (a.topRightCorner<3, 1>() - b.topRightCorner<3, 1>()).norm();
 }
 
-// `scan_to_common_4x4.txt`: "name m00 m01 ... m33" per line, '#' comments.
+// The scan's M from scan_to_common_4x4.txt (name with its ".ply").
 Eigen::Matrix4d ScanToCommon(const std::string& name) {
-  std::ifstream in(kData + "/bunny/scan_to_common_4x4.txt");
-  std::string line;
-  while (std::getline(in, line)) {
-    std::istringstream s(line);
-    std::string first;
-    if (!(s >> first) || first != name) continue;
-    Eigen::Matrix4d m;
-    for (int r = 0; r < 4; ++r)
-      for (int c = 0; c < 4; ++c) s >> m(r, c);
-    if (s) return m;
-  }
+  static const std::map<std::string, Eigen::Matrix4d> poses =
+      test::ReadBunnyScanToCommon(kData + "/bunny/scan_to_common_4x4.txt");
+  const auto it = poses.find(name.substr(0, name.find('.')));
+  if (it != poses.end()) return it->second;
   ADD_FAILURE() << "no matrix for " << name << " in scan_to_common_4x4.txt";
   return Eigen::Matrix4d::Identity();
 }

@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "bunny_data.h"
 #include "percept/cloud/io.h"
 #include "percept/cloud/normals.h"
 #include "percept/cloud/registration.h"
@@ -30,43 +31,10 @@ const std::string kBunny = kData + "/bunny";
                  << " (../shared/datasets is not available on this machine)"; \
   }
 
-// scan_to_common_4x4.txt: "NAME.ply m00 ... m33" per scan, p_common = M p_scan.
-std::map<std::string, Eigen::Matrix4d> ScanToCommon() {
-  std::map<std::string, Eigen::Matrix4d> poses;
-  std::ifstream in(kBunny + "/scan_to_common_4x4.txt");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.empty() || line[0] == '#') continue;
-    std::istringstream s(line);
-    std::string name;
-    Eigen::Matrix4d m;
-    s >> name;
-    for (int r = 0; r < 4; ++r)
-      for (int c = 0; c < 4; ++c) s >> m(r, c);
-    if (s) poses[name.substr(0, name.find('.'))] = m;
-  }
-  return poses;
-}
-
 PointSet Load(const std::string& path) {
   StatusOr<PointSet> points = ReadCloud(path);
   EXPECT_TRUE(points.ok()) << points.status().ToString();
   return points.ok() ? std::move(points).value() : PointSet{};
-}
-
-// The ground truth moved by `angle_deg` about a random axis through `centre`
-// and by `offset` metres in a random direction.
-Eigen::Matrix4d Perturbed(const Eigen::Matrix4d& truth, const Eigen::Vector3d& centre,
-                          double angle_deg, double offset, uint32_t seed) {
-  std::mt19937 rng(seed);
-  std::normal_distribution<double> g(0, 1);
-  const Eigen::Vector3d axis = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
-  const Eigen::Vector3d dir = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
-  const Eigen::Matrix3d r = Eigen::AngleAxisd(angle_deg * M_PI / 180, axis).toRotationMatrix();
-  Eigen::Matrix4d p = Eigen::Matrix4d::Identity();
-  p.topLeftCorner<3, 3>() = r;
-  p.topRightCorner<3, 1>() = centre - r * centre + offset * dir;
-  return p * truth;
 }
 
 struct Pair {
@@ -76,7 +44,8 @@ struct Pair {
 };
 
 Pair LoadBunnyPair(const std::string& source, const std::string& target) {
-  const std::map<std::string, Eigen::Matrix4d> poses = ScanToCommon();
+  const std::map<std::string, Eigen::Matrix4d> poses =
+      test::ReadBunnyScanToCommon(kBunny + "/scan_to_common_4x4.txt");
   Pair p;
   p.source = Load(kBunny + "/" + source + ".ply");
   p.target = Load(kBunny + "/" + target + ".ply");
@@ -98,11 +67,11 @@ TEST(IcpDataTest, Bun045ToBun000PointToPlaneFromPerturbedStarts) {
   ASSERT_EQ(pair.source.size(), 40097u);
   ASSERT_EQ(pair.target.size(), 40256u);
   // The starts really are 10 degrees / 10 mm off.
-  const Eigen::Matrix4d first = Perturbed(pair.truth, pair.centre, 10, 0.01, 1);
+  const Eigen::Matrix4d first = test::PerturbedPose(pair.truth, pair.centre, 10, 0.01, 1);
   EXPECT_NEAR(RotationErrorDeg(first, pair.truth), 10.0, 1e-6);
   for (double distance : {0.005, 0.01}) {
     for (uint32_t seed = 1; seed <= 5; ++seed) {
-      const Eigen::Matrix4d start = Perturbed(pair.truth, pair.centre, 10, 0.01, seed);
+      const Eigen::Matrix4d start = test::PerturbedPose(pair.truth, pair.centre, 10, 0.01, seed);
       IcpOptions options;
       options.method = IcpMethod::kPointToPlane;
       options.max_correspondence_distance = distance;
@@ -132,7 +101,7 @@ TEST(IcpDataTest, OtherBunnyPairsPointToPlane) {
       IcpOptions options;
       options.max_correspondence_distance = 0.003;
       const StatusOr<RegistrationResult> r = Icp(
-          pair.source, pair.target, Perturbed(pair.truth, pair.centre, 10, 0.01, seed), options);
+          pair.source, pair.target, test::PerturbedPose(pair.truth, pair.centre, 10, 0.01, seed), options);
       ASSERT_TRUE(r.ok()) << r.status().ToString();
       SCOPED_TRACE(source + " -> " + target + " seed " + std::to_string(seed));
       EXPECT_TRUE(r->success);
@@ -145,7 +114,7 @@ TEST(IcpDataTest, OtherBunnyPairsPointToPlane) {
     fixed.max_correspondence_distance = 0.01;
     fixed.relative_fitness = fixed.relative_rmse = 0;
     const StatusOr<RegistrationResult> r =
-        Icp(pair.source, pair.target, Perturbed(pair.truth, pair.centre, 10, 0.01, 9), fixed);
+        Icp(pair.source, pair.target, test::PerturbedPose(pair.truth, pair.centre, 10, 0.01, 9), fixed);
     ASSERT_TRUE(r.ok());
     EXPECT_EQ(r->iterations, 30);
     const RegistrationResult e =
@@ -158,7 +127,7 @@ TEST(IcpDataTest, OtherBunnyPairsPointToPlane) {
 TEST(IcpDataTest, CoarseToFineAndPointToPoint) {
   SKIP_WITHOUT(kBunny + "/bun045.ply");
   Pair pair = LoadBunnyPair("bun045", "bun000");
-  const Eigen::Matrix4d start = Perturbed(pair.truth, pair.centre, 10, 0.01, 7);
+  const Eigen::Matrix4d start = test::PerturbedPose(pair.truth, pair.centre, 10, 0.01, 7);
   IcpOptions options;
   options.max_correspondence_distance = 0.005;
   options.voxel_levels = {0.004, 0.002, 0};
@@ -190,7 +159,7 @@ TEST(IcpDataTest, CoarseToFineAndPointToPoint) {
 TEST(IcpDataTest, WrongStartIsReportedAsFailure) {
   SKIP_WITHOUT(kBunny + "/bun045.ply");
   const Pair pair = LoadBunnyPair("bun045", "bun000");
-  const Eigen::Matrix4d far = Perturbed(pair.truth, pair.centre, 180, 0.2, 3);
+  const Eigen::Matrix4d far = test::PerturbedPose(pair.truth, pair.centre, 180, 0.2, 3);
   IcpOptions options;
   options.max_correspondence_distance = 0.002;
   options.min_fitness = 0.3;
@@ -237,7 +206,7 @@ TEST(IcpDataTest, RedkitchenPairIsConsistent) {
   const Eigen::Vector3d centre = target.positions.rowwise().mean();
   for (uint32_t seed = 1; seed <= 3; ++seed) {
     const StatusOr<RegistrationResult> r =
-        Icp(source, target, Perturbed(*truth, centre, 3, 0.03, seed), options);
+        Icp(source, target, test::PerturbedPose(*truth, centre, 3, 0.03, seed), options);
     ASSERT_TRUE(r.ok()) << r.status().ToString();
     SCOPED_TRACE("seed " + std::to_string(seed));
     EXPECT_TRUE(r->success);

@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "bunny_data.h"
 #include "integration/run_util.h"
 #include "percept/core/atomic_file.h"
 #include "percept/core/ply.h"
@@ -168,43 +169,16 @@ TEST(AlignCli, WarnsWhenUnitsLookMismatched) {
 // global registration, then point-to-plane ICP, through the CLI. Ground
 // truth from bun.conf via scan_to_common_4x4.txt (p_common = M p_scan).
 std::map<std::string, Eigen::Matrix4d> BunnyPoses() {
-  std::map<std::string, Eigen::Matrix4d> poses;
-  std::ifstream in(kShared + "/3d/bunny/scan_to_common_4x4.txt");
-  std::string line, name;
-  std::vector<double> v;
-  while (std::getline(in, line)) {
-    if (line.empty()) continue;
-    if (line[0] == '#') continue;
-    std::istringstream ls(line);
-    std::string first;
-    ls >> first;
-    if (first.find(".ply") != std::string::npos) {
-      name = first;
-      v.clear();
-      double x;
-      while (ls >> x) v.push_back(x);
-    } else {
-      v.push_back(std::stod(first));
-      double x;
-      while (ls >> x) v.push_back(x);
-    }
-    if (!name.empty() && v.size() == 16) {
-      Eigen::Matrix4d m;
-      for (int i = 0; i < 16; ++i) m(i / 4, i % 4) = v[static_cast<size_t>(i)];
-      poses[name] = m;
-      v.clear();
-    }
-  }
-  return poses;
+  return test::ReadBunnyScanToCommon(kShared + "/3d/bunny/scan_to_common_4x4.txt");
 }
 
 TEST(AlignCli, BunnyGlobalThenIcpFromIdentity) {
   const std::string bunny = kShared + "/3d/bunny";
   if (!fs::exists(bunny + "/bun045.ply")) GTEST_SKIP() << "no " << bunny << " (shared dataset absent)";
   const auto poses = BunnyPoses();
-  ASSERT_TRUE(poses.count("bun045.ply") && poses.count("bun000.ply"))
+  ASSERT_TRUE(poses.count("bun045") && poses.count("bun000"))
       << "cannot parse scan_to_common_4x4.txt";
-  const Eigen::Matrix4d truth = poses.at("bun000.ply").inverse() * poses.at("bun045.ply");
+  const Eigen::Matrix4d truth = poses.at("bun000").inverse() * poses.at("bun045");
   const std::string dir = FreshDir("bunny");
   const auto r = RunPercept({"align", "--source", bunny + "/bun045.ply", "--target",
                              bunny + "/bun000.ply", "--init", "global", "--max-distance", "0.002",
@@ -348,7 +322,7 @@ TEST(CloudConfigs, AlignBunnyConfigRuns) {
                              "--workspace", ws});
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   const auto poses = BunnyPoses();
-  const Eigen::Matrix4d truth = poses.at("bun000.ply").inverse() * poses.at("bun045.ply");
+  const Eigen::Matrix4d truth = poses.at("bun000").inverse() * poses.at("bun045");
   const Eigen::Matrix4d t = ReadMatrix(ws + "/register/transform.txt");
   EXPECT_LT(RotationDeg(t, truth), 0.5);
   EXPECT_LT(TranslationM(t, truth), 0.002);
