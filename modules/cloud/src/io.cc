@@ -1545,17 +1545,10 @@ StatusOr<PointSet> ReadXyz(const std::string& path, std::string_view data,
 // ---------------------------------------------------------------------------
 // Writers.
 
-void AppendNumber(std::string* out, double v) {
-  if (std::isnan(v)) {
-    *out += "nan";
-    return;
-  }
-  char buf[32];
-  const auto r = std::to_chars(buf, buf + sizeof(buf), v);
-  out->append(buf, r.ptr);
-}
-
-void AppendNumber(std::string* out, float v) {
+// Shortest round-trip decimal of a float or double ("nan" for NaN).
+template <typename T>
+void AppendNumber(std::string* out, T v) {
+  static_assert(std::is_floating_point_v<T>);
   if (std::isnan(v)) {
     *out += "nan";
     return;
