@@ -165,7 +165,12 @@ class KdTreeSearch {
     }
   };
 
-  static void Knn(const KdTree& t, int32_t ni, double rd, double* off, KnnState* s) {
+  // Depth-first search below node ni for KnnState and RadiusState: every
+  // point within s->Bound() (inclusive) of s->q is offered as
+  // s->Offer(d2, tree position); Bound() may shrink as points are offered.
+  // rd is the squared distance from q to node ni's cell, off its offsets.
+  template <typename State>
+  static void Descend(const KdTree& t, int32_t ni, double rd, double* off, State* s) {
     const Node& n = t.nodes_[ni];
     if (n.dim < 0) {
       const double* c = t.coords_.data() + 3 * static_cast<size_t>(n.a);
@@ -180,52 +185,30 @@ class KdTreeSearch {
     const double diff = s->q[d] - n.split;
     const int32_t near_child = diff < 0 ? ni + 1 : n.a;
     const int32_t far_child = diff < 0 ? n.a : ni + 1;
-    Knn(t, near_child, rd, off, s);
+    Descend(t, near_child, rd, off, s);
     const double old = off[d];
     const double far_rd = rd - old * old + diff * diff;
     const double bound = s->Bound() * kPruneSlack;
     if (far_rd > bound) return;
     if (t.nodes_[far_child].dim >= 0 && BoxDistance(t, far_child, s->q) > bound) return;
     off[d] = diff;
-    Knn(t, far_child, far_rd, off, s);
+    Descend(t, far_child, far_rd, off, s);
     off[d] = old;
   }
 
+  // Every point within sqrt(r2): original indices and squared distances.
   struct RadiusState {
     const double* q;
     double r2;
+    const int32_t* order;  // tree position -> original index
     std::vector<int>* indices;
     std::vector<double>* dist_sq;
-  };
-
-  static void Radius(const KdTree& t, int32_t ni, double rd, double* off, RadiusState* s) {
-    const Node& n = t.nodes_[ni];
-    if (n.dim < 0) {
-      const double* c = t.coords_.data() + 3 * static_cast<size_t>(n.a);
-      for (int32_t i = n.a; i < n.b; ++i, c += 3) {
-        const double dx = c[0] - s->q[0], dy = c[1] - s->q[1], dz = c[2] - s->q[2];
-        const double d2 = dx * dx + dy * dy + dz * dz;
-        if (d2 <= s->r2) {
-          s->indices->push_back(t.order_[i]);
-          s->dist_sq->push_back(d2);
-        }
-      }
-      return;
+    double Bound() const { return r2; }
+    void Offer(double d2, int32_t i) {
+      indices->push_back(order[i]);
+      dist_sq->push_back(d2);
     }
-    const int d = n.dim;
-    const double diff = s->q[d] - n.split;
-    const int32_t near_child = diff < 0 ? ni + 1 : n.a;
-    const int32_t far_child = diff < 0 ? n.a : ni + 1;
-    Radius(t, near_child, rd, off, s);
-    const double old = off[d];
-    const double far_rd = rd - old * old + diff * diff;
-    if (far_rd > s->r2 * kPruneSlack) return;
-    if (t.nodes_[far_child].dim >= 0 && BoxDistance(t, far_child, s->q) > s->r2 * kPruneSlack)
-      return;
-    off[d] = diff;
-    Radius(t, far_child, far_rd, off, s);
-    off[d] = old;
-  }
+  };
 
   // Squared distance from q to the tight box of node ni's points: a second,
   // sharper test for subtrees the cell test lets through (cells of surface
@@ -478,7 +461,7 @@ void KdTree::Knn(const Eigen::Vector3d& query, int k, std::vector<int>* indices,
   thread_local std::vector<std::pair<double, int32_t>> best;
   const size_t kk = std::min(static_cast<size_t>(k), num_points_);
   KdTreeSearch::KnnState s(q, kk, max_dist_sq, &best);
-  KdTreeSearch::Knn(*this, 0, rd, off, &s);
+  KdTreeSearch::Descend(*this, 0, rd, off, &s);
   s.Finish();
   indices->reserve(best.size());
   dist_sq->reserve(best.size());
@@ -505,14 +488,14 @@ void KdTree::KnnFrom(const Eigen::Vector3d& query, int hint, int k, std::vector<
   // distance (or the limit, while fewer are known) as the ball.
   int32_t ni = leaf_of_[hint];
   double off[3] = {0, 0, 0};
-  KdTreeSearch::Knn(*this, ni, 0, off, &s);  // a leaf: scanned
+  KdTreeSearch::Descend(*this, ni, 0, off, &s);  // a leaf: scanned
   while (nodes_[ni].parent >= 0 && !KdTreeSearch::BallInCell(*this, ni, q, s.Bound())) {
     const int32_t parent = nodes_[ni].parent;
     const int32_t sibling = ni == parent + 1 ? nodes_[parent].a : parent + 1;
     const double rd = KdTreeSearch::CellDistance(*this, sibling, q, off);
     const double bound = s.Bound() * kPruneSlack;
     if (rd <= bound && KdTreeSearch::BoxDistance(*this, sibling, q) <= bound) {
-      KdTreeSearch::Knn(*this, sibling, rd, off, &s);
+      KdTreeSearch::Descend(*this, sibling, rd, off, &s);
     }
     ni = parent;
   }
@@ -539,8 +522,8 @@ void KdTree::Radius(const Eigen::Vector3d& query, double radius, std::vector<int
   double off[3];
   const double rd = KdTreeSearch::RootDistance(*this, q, off);
   if (rd > r2 * kPruneSlack) return;
-  KdTreeSearch::RadiusState s{q, r2, indices, dist_sq};
-  KdTreeSearch::Radius(*this, 0, rd, off, &s);
+  KdTreeSearch::RadiusState s{q, r2, order_.data(), indices, dist_sq};
+  KdTreeSearch::Descend(*this, 0, rd, off, &s);
   if (!sorted) return;
   thread_local std::vector<std::pair<double, int>> pairs;
   pairs.clear();
