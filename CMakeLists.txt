@@ -54,6 +54,7 @@ add_subdirectory(modules/features)
 add_subdirectory(modules/pipeline)
 add_subdirectory(modules/sfm)
 add_subdirectory(modules/cloud)
+add_subdirectory(modules/recognition2d)
 add_subdirectory(apps/percept)
 
 if(PERCEPT_BUILD_TESTS)

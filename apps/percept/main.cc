@@ -26,8 +26,10 @@
 #include "percept/stages/features.h"
 #include "percept/stages/geometry.h"
 #include "percept/stages/optim.h"
+#include "percept/stages/recognition2d.h"
 #include "percept/stages/sfm.h"
 #include "cloud_commands.h"
+#include "recognition_commands.h"
 #include "reconstruct.h"
 
 namespace {
@@ -365,6 +367,27 @@ int main(int argc, char** argv) {
   compare->add_option("--threads", threads, "worker threads; 0 = all cores")
       ->check(CLI::NonNegativeNumber);
 
+  percept::app::DetectPartsArgs detect_args;
+  auto* detect = app.add_subcommand(
+      "detect-parts",
+      "detect objects as parts on springs (deformable part models) in a folder of images");
+  detect->add_option("--model", detect_args.model,
+                     "part model: percept JSON (train-parts) or OpenCV dpm XML (inriaperson.xml)")
+      ->required();
+  detect->add_option("--images", detect_args.images, "folder of images (or one image)")->required();
+  detect->add_option("--out", detect_args.out, "write detections.json here")->required();
+  detect->add_option("--visualize", detect_args.visualize,
+                     "folder for PNGs with boxes, parts and springs drawn");
+  auto* threshold_opt = detect->add_option("--threshold", detect_args.threshold,
+                                           "score threshold (default: the model's)");
+  detect->add_option("--max-detections", detect_args.max_detections,
+                     "per image, best first; 0 = all")
+      ->check(CLI::NonNegativeNumber);
+  detect->add_option("--workspace", detect_args.workspace,
+                     "keep the run in this folder (default: a temporary folder, removed)");
+  detect->add_option("--threads", threads, "worker threads; 0 = all cores")
+      ->check(CLI::NonNegativeNumber);
+
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -372,6 +395,7 @@ int main(int argc, char** argv) {
     return code == 0 ? 0 : kUsageError;
   }
   percept::InitLogging(log_level);
+  detect_args.has_threshold = threshold_opt->count() > 0;
 
   StageRegistry registry;
   percept::Status reg = percept::stages::RegisterCoreStages(registry);
@@ -380,6 +404,7 @@ int main(int argc, char** argv) {
   if (reg.ok()) reg = percept::stages::RegisterOptimStages(registry);
   if (reg.ok()) reg = percept::stages::RegisterSfmStages(registry);
   if (reg.ok()) reg = percept::stages::RegisterCloudStages(registry);
+  if (reg.ok()) reg = percept::stages::RegisterRecognition2dStages(registry);
   if (!reg.ok()) {
     std::cerr << "percept: internal error: " << reg.message() << "\n";
     return 1;
@@ -431,21 +456,27 @@ int main(int argc, char** argv) {
     } remove_at_exit{&temporary_workspace};
     // align and segment: a generated pipeline, in --workspace or a temporary folder.
     const bool aligning = app.got_subcommand("align"), segmenting = app.got_subcommand("segment"),
-               comparing = app.got_subcommand("compare");
-    if (aligning || segmenting || comparing) {
-      const char* name = aligning ? "align" : segmenting ? "segment" : "compare";
+               comparing = app.got_subcommand("compare"),
+               detecting = app.got_subcommand("detect-parts");
+    if (aligning || segmenting || comparing || detecting) {
+      const char* name = aligning     ? "align"
+                         : segmenting ? "segment"
+                         : comparing  ? "compare"
+                                      : "detect-parts";
       std::string error;
       const std::string yaml =
           aligning     ? percept::app::AlignConfigYaml(align_args, &error)
           : segmenting ? percept::app::SegmentConfigYaml(segment_args, &error)
-                       : percept::app::CompareConfigYaml(compare_args, &error);
+          : comparing  ? percept::app::CompareConfigYaml(compare_args, &error)
+                       : percept::app::DetectPartsConfigYaml(detect_args, &error);
       if (!error.empty()) {
         std::cerr << "percept " << name << ": " << error << "\n";
         return kUsageError;
       }
       std::string ws = aligning     ? align_args.workspace
                        : segmenting ? segment_args.workspace
-                                    : compare_args.workspace;
+                       : comparing  ? compare_args.workspace
+                                    : detect_args.workspace;
       if (ws.empty()) {
         std::string tmpl =
             (std::filesystem::temp_directory_path() / (std::string("percept-") + name + "-XXXXXX"))
@@ -515,6 +546,7 @@ int main(int argc, char** argv) {
     if (app.got_subcommand("align")) return percept::app::FinishAlign(align_args, report);
     if (segmenting) return percept::app::FinishSegment(segment_args, report);
     if (comparing) return percept::app::FinishCompare(compare_args, report);
+    if (detecting) return percept::app::FinishDetectParts(detect_args, report);
     return 0;
   } catch (const std::exception& e) {
     std::cerr << "percept: internal error: " << e.what() << "\n";

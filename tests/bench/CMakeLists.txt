@@ -12,3 +12,9 @@ target_compile_definitions(icp_bench PRIVATE ${PCL_DEFINITIONS})
 # 3DMatch redkitchen pair from seeded random poses.
 add_executable(global_registration_bench EXCLUDE_FROM_ALL global_registration_bench.cc)
 target_link_libraries(global_registration_bench PRIVATE percept_cloud percept_core)
+
+# parts2d.sh: percept_recognition2d's distance transforms and part-model
+# detector against cv::distanceTransform and cv::dpm::DPMDetector.
+add_executable(parts2d_bench EXCLUDE_FROM_ALL parts2d_bench.cc)
+target_link_libraries(parts2d_bench PRIVATE percept_recognition2d percept_core
+  opencv_core opencv_imgproc opencv_imgcodecs opencv_dpm)

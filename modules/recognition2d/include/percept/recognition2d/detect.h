@@ -1,0 +1,72 @@
+// MAP inference of part models over a feature pyramid: filter responses,
+// generalized distance transforms passed up the tree (O(parts x locations)),
+// thresholding, back-tracking of part placements, non-maximum suppression.
+#pragma once
+
+#include <algorithm>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "percept/recognition2d/hog.h"
+#include "percept/recognition2d/image.h"
+#include "percept/recognition2d/part_model.h"
+
+namespace percept::recognition2d {
+
+// A box in image pixels: [x1, x2) x [y1, y2).
+struct Box {
+  double x1 = 0, y1 = 0, x2 = 0, y2 = 0;
+  double width() const { return x2 - x1; }
+  double height() const { return y2 - y1; }
+  double area() const { return std::max(0.0, width()) * std::max(0.0, height()); }
+};
+// Intersection over union.
+double IoU(const Box& a, const Box& b);
+// Intersection over the area of `a` (voc-release's NMS overlap).
+double OverlapOverFirst(const Box& a, const Box& b);
+
+struct PartPlacement {
+  Box box;
+  double score = 0.0;  // filter response + messages - deformation
+};
+
+struct Detection {
+  Box box;
+  double score = 0.0;
+  int component = 0;
+  int level = 0;
+  std::vector<PartPlacement> parts;  // in Component::parts order
+};
+
+struct DetectOptions {
+  double threshold = 0.0;     // keep scores above this (use the model's by default)
+  bool use_model_threshold = true;
+  // A detection is suppressed when its overlap with a better one exceeds
+  // nms_overlap: intersection over the weaker box's area (voc-release), or
+  // over the union with nms_over_union. nms_overlap >= 1 disables NMS.
+  double nms_overlap = 0.5;
+  bool nms_over_union = false;
+  int max_detections = 0;     // 0 = all
+  bool clip_to_image = true;
+  int threads = 1;            // 0 = all cores
+};
+
+// Every detection of the model's components in the image, best first. A part
+// is placed anywhere on its level's (padded) feature map; a root whose part
+// anchors fall off that map is not scored (only roots mostly outside the image
+// are affected: the pyramid is padded by the largest root filter).
+std::vector<Detection> DetectParts(const PartModel& model, const Image& image,
+                                   const DetectOptions& options);
+// The same on a pyramid built for the model (BuildPyramidFor).
+std::vector<Detection> DetectParts(const PartModel& model, const FeaturePyramid& pyramid,
+                                   const DetectOptions& options);
+// The pyramid a model needs: its sbin and interval, the part octave if any
+// part sits below its parent, padding from the largest root filter.
+FeaturePyramid BuildPyramidFor(const PartModel& model, const Image& image, int threads);
+
+// Greedy non-maximum suppression of detections sorted best first.
+std::vector<Detection> NonMaximumSuppression(std::vector<Detection> detections,
+                                             double overlap, bool over_union);
+
+}  // namespace percept::recognition2d

@@ -1,0 +1,187 @@
+// detect_parts_2d: images + a part model -> detections.json (boxes, part
+// placements, scores per image) and, with `visualize`, one PNG per image with
+// the root box, the part boxes and the springs (parent centre to part centre).
+#include <cmath>
+#include <filesystem>
+#include <limits>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
+
+#include "percept/core/atomic_file.h"
+#include "percept/core/progress.h"
+#include "percept/recognition2d/detect.h"
+#include "percept/recognition2d/part_model.h"
+#include "percept/stages/images_artifact.h"
+#include "percept/stages/recognition2d.h"
+
+namespace percept::stages {
+namespace {
+
+using nlohmann::json;
+using pipeline::ParamSpec;
+using recognition2d::Box;
+using recognition2d::Detection;
+
+json BoxJson(const Box& b) { return {b.x1, b.y1, b.x2, b.y2}; }
+
+// The image with detections drawn, written atomically as PNG.
+Status WriteVisualization(const std::string& image_path, const std::string& out_path,
+                          const recognition2d::PartModel& model,
+                          const std::vector<Detection>& dets) {
+  cv::Mat im = cv::imread(image_path, cv::IMREAD_COLOR);
+  if (im.empty()) return IoError(image_path + ": cannot decode the image for drawing");
+  auto pt = [](double x, double y) {
+    return cv::Point(static_cast<int>(std::lround(x)), static_cast<int>(std::lround(y)));
+  };
+  auto centre = [&](const Box& b) { return pt(0.5 * (b.x1 + b.x2), 0.5 * (b.y1 + b.y2)); };
+  const int thick = std::max(1, static_cast<int>(std::lround(std::max(im.cols, im.rows) / 400.0)));
+  for (size_t k = dets.size(); k-- > 0;) {  // best drawn last, on top
+    const Detection& d = dets[k];
+    const recognition2d::Component& comp = model.components[static_cast<size_t>(d.component)];
+    for (size_t i = 0; i < d.parts.size(); ++i) {
+      const int parent = comp.parts[i].parent;
+      const Box& from = parent < 0 ? d.box : d.parts[static_cast<size_t>(parent)].box;
+      cv::line(im, centre(from), centre(d.parts[i].box), cv::Scalar(0, 220, 255), thick);
+      cv::rectangle(im, pt(d.parts[i].box.x1, d.parts[i].box.y1),
+                    pt(d.parts[i].box.x2, d.parts[i].box.y2), cv::Scalar(255, 120, 0), thick);
+    }
+    cv::rectangle(im, pt(d.box.x1, d.box.y1), pt(d.box.x2, d.box.y2), cv::Scalar(0, 200, 0),
+                  thick + 1);
+    char label[32];
+    std::snprintf(label, sizeof label, "%.2f", d.score);
+    cv::putText(im, label, pt(d.box.x1 + 2, d.box.y1 + 14 * thick), cv::FONT_HERSHEY_SIMPLEX,
+                0.45 * thick, cv::Scalar(0, 200, 0), thick);
+  }
+  std::vector<uchar> png;
+  if (!cv::imencode(".png", im, png)) return IoError(out_path + ": cannot encode the PNG");
+  return WriteFileAtomic(out_path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+}
+
+Status Run(pipeline::StageContext& ctx) {
+  const json& p = ctx.params();
+  PERCEPT_ASSIGN_OR_RETURN(ImageList list, ReadImageList(ctx.InputPath("images")));
+  const std::string model_path = p["model"];
+  PERCEPT_ASSIGN_OR_RETURN(recognition2d::PartModel model,
+                           recognition2d::ReadAnyPartModel(model_path));
+  recognition2d::DetectOptions opt;
+  if (p.contains("threshold") && !p["threshold"].is_null()) {
+    opt.use_model_threshold = false;
+    opt.threshold = p["threshold"];
+  }
+  opt.nms_overlap = p["nms_overlap"];
+  opt.max_detections = static_cast<int>(p["max_detections"]);
+  opt.threads = ctx.threads();
+  const bool visualize = p["visualize"];
+  const std::string vis_dir = ctx.output_dir() + "/visualize";
+  PERCEPT_RETURN_IF_ERROR(MakeDirs(vis_dir));
+  // The smallest image the model can see: its largest root filter, plus the
+  // cells HOG drops, at the finest root scale.
+  const Eigen::Vector2i root = model.MaxRootSize();
+  const int min_w = (root.x() + 2) * model.sbin, min_h = (root.y() + 2) * model.sbin;
+  const int min_side = 5 * model.sbin;  // the pyramid's coarsest level (PyramidOptions::min_cells)
+
+  json images = json::array();
+  size_t total = 0, too_small = 0;
+  double best_score = -std::numeric_limits<double>::infinity();
+  Progress progress("detect_parts_2d", list.images.size(), "images");
+  for (const ImportedImage& info : list.images) {
+    PERCEPT_RETURN_IF_ERROR(ctx.Tick());
+    PERCEPT_ASSIGN_OR_RETURN(recognition2d::Image image, recognition2d::ReadImage(info.path));
+    json ji = {{"name", info.name}, {"width", image.width}, {"height", image.height}};
+    std::vector<Detection> dets;
+    if (std::min(image.width, image.height) < min_side || image.width < min_w ||
+        image.height < min_h) {
+      ++too_small;
+      ji["note"] = "smaller than the model: it needs at least " + std::to_string(min_w) + "x" +
+                   std::to_string(min_h) + " pixels";
+      spdlog::warn("detect_parts_2d: {} ({}x{}) is smaller than the model ({}x{} px): no detections",
+                   info.name, image.width, image.height, min_w, min_h);
+    } else {
+      dets = recognition2d::DetectParts(model, image, opt);
+    }
+    json jd = json::array();
+    for (const Detection& d : dets) {
+      json parts = json::array();
+      const recognition2d::Component& comp = model.components[static_cast<size_t>(d.component)];
+      for (size_t i = 0; i < d.parts.size(); ++i) {
+        parts.push_back({{"name", comp.parts[i].name},
+                         {"parent", comp.parts[i].parent},
+                         {"box", BoxJson(d.parts[i].box)},
+                         {"score", d.parts[i].score}});
+      }
+      jd.push_back({{"box", BoxJson(d.box)},
+                    {"score", d.score},
+                    {"component", d.component},
+                    {"parts", std::move(parts)}});
+      best_score = std::max(best_score, d.score);
+    }
+    total += dets.size();
+    ji["detections"] = std::move(jd);
+    images.push_back(std::move(ji));
+    if (visualize) {
+      const std::string stem = std::filesystem::path(info.name).replace_extension("").string();
+      std::string flat = stem;
+      for (char& c : flat) if (c == '/') c = '_';
+      PERCEPT_RETURN_IF_ERROR(WriteVisualization(info.path, vis_dir + "/" + flat + ".png", model, dets));
+    }
+    progress.Add();
+  }
+  progress.Finish();
+  json out = {{"format", "percept-detections"},
+              {"version", 1},
+              {"model", model_path},
+              {"class", model.name},
+              {"threshold", opt.use_model_threshold ? model.threshold : opt.threshold},
+              {"box_convention", "[x1, y1, x2, y2] in pixels, x2 and y2 exclusive, origin at the "
+                                 "top-left corner of the top-left pixel"},
+              {"images", std::move(images)}};
+  PERCEPT_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir() + "/detections.json", out.dump(2) + "\n"));
+  ctx.AddOutput("detections", "detections.json");
+  ctx.AddOutput("visualization", "visualize");
+  ctx.metrics() = {{"images", list.images.size()},
+                   {"detections", total},
+                   {"too_small", too_small}};
+  if (total > 0) ctx.metrics()["best_score"] = best_score;
+  spdlog::info("detect_parts_2d: {} detections in {} images ({} too small for the model)", total,
+               list.images.size(), too_small);
+  return Status::Ok();
+}
+
+pipeline::StageDef DetectParts2dStage() {
+  pipeline::StageDef def;
+  def.type = "detect_parts_2d";
+  def.module = "recognition2d";
+  def.version = 1;
+  def.summary = "Detects objects as parts on springs (deformable part models) in the images";
+  def.params = {
+      ParamSpec::Path("model", pipeline::PathKind::kExistingFile)
+          .Required()
+          .Doc("part model: percept's JSON (train-parts) or OpenCV's dpm XML (e.g. inriaperson.xml)"),
+      ParamSpec::Double("threshold", 0)
+          .Optional()
+          .Doc("keep detections scoring above this; unset: the model's own threshold"),
+      ParamSpec::Double("nms_overlap", 0.5)
+          .Range(0, 1)
+          .Doc("non-maximum suppression: drop a detection whose box lies more than this share "
+               "inside a better one (1 = keep all)"),
+      ParamSpec::Int("max_detections", 0).Min(0).Doc("per image, best first; 0 = all"),
+      ParamSpec::Bool("visualize", false)
+          .Doc("also write visualize/NAME.png: boxes (green), parts (blue), springs (yellow)"),
+  };
+  def.inputs = {{"images", true, "the images to search"}};
+  def.outputs = {{"detections", "detections.json: per image, boxes, scores and part boxes"},
+                 {"visualization", "visualize/: the drawn PNGs (empty unless visualize: true)"}};
+  def.run = Run;
+  return def;
+}
+
+}  // namespace
+
+Status RegisterRecognition2dStages(pipeline::StageRegistry& registry) {
+  return registry.Register(DetectParts2dStage());
+}
+
+}  // namespace percept::stages

@@ -1,0 +1,279 @@
+// Part-model inference: the dynamic programme with distance transforms gives
+// the same scores and placements as brute force over every part position;
+// model files round-trip; bad model files give clear errors.
+#include "percept/recognition2d/detect.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "percept/recognition2d/part_model.h"
+
+namespace percept::recognition2d {
+namespace {
+
+FeatureMap RandomMap(int w, int h, std::mt19937* rng) {
+  FeatureMap m(w, h);
+  std::normal_distribution<float> n(0.f, 1.f);
+  for (float& v : m.data) v = n(*rng);
+  return m;
+}
+
+// A two-level pyramid: level 0 at twice the resolution of level 1.
+FeaturePyramid SyntheticPyramid(std::mt19937* rng, int pad) {
+  FeaturePyramid p;
+  p.interval = 1;
+  p.pad_x = pad;
+  p.pad_y = pad;
+  p.image_width = 1000;
+  p.image_height = 1000;
+  p.levels.resize(2);
+  p.levels[0].features = RandomMap(26, 22, rng);
+  p.levels[0].cell_pixels = 4;
+  p.levels[1].features = RandomMap(13, 11, rng);
+  p.levels[1].cell_pixels = 8;
+  return p;
+}
+
+// A star model (parts at twice the resolution) plus a chain: part 2 hangs
+// from part 1 at the same resolution.
+PartModel TreeModel(std::mt19937* rng) {
+  PartModel m;
+  m.name = "synthetic";
+  m.sbin = 8;
+  m.interval = 1;
+  m.threshold = -std::numeric_limits<double>::infinity();
+  Component c;
+  c.bias = 0.25;
+  c.octave_bias = {0.0, -0.5};
+  c.root = RandomMap(3, 4, rng);
+  Part p0;
+  p0.filter = RandomMap(2, 2, rng);
+  p0.anchor = {1, 2};
+  p0.level_offset = 1;
+  p0.deformation = {0.3, 0.1, 0.2, -0.05};
+  Part p1 = p0;
+  p1.filter = RandomMap(3, 2, rng);
+  p1.anchor = {3, 0};
+  p1.deformation = {0.15, -0.2, 0.4, 0.0};
+  Part p2;
+  p2.filter = RandomMap(2, 3, rng);
+  p2.parent = 1;
+  p2.anchor = {0, 2};
+  p2.level_offset = 0;
+  p2.deformation = {0.5, 0.0, 0.25, 0.1};
+  c.parts = {p0, p1, p2};
+  m.components.push_back(c);
+  return m;
+}
+
+double Deformation(const Part& p, int tx, int ty) {
+  return p.deformation[0] * tx * tx + p.deformation[1] * tx + p.deformation[2] * ty * ty +
+         p.deformation[3] * ty;
+}
+
+// Brute force: best subtree score of part k anchored at (ax, ay).
+double BestSubtree(const PartModel& m, const FeaturePyramid& pyr, int k, int ax, int ay,
+                   int level) {
+  const Component& c = m.components[0];
+  const Part& p = c.parts[k];
+  const Grid r = FilterResponse(pyr.levels[level].features, p.filter);
+  double best = -std::numeric_limits<double>::infinity();
+  // Anchors must lie on the part's response map (DetectParts's domain).
+  if (ax < 0 || ay < 0 || ax >= r.cols() || ay >= r.rows()) return best;
+  for (int qy = 0; qy < r.rows(); ++qy) {
+    for (int qx = 0; qx < r.cols(); ++qx) {
+      double s = r(qy, qx) - Deformation(p, ax - qx, ay - qy);
+      for (int ch = 0; ch < static_cast<int>(c.parts.size()); ++ch) {
+        if (c.parts[ch].parent != k) continue;
+        const Part& cp = c.parts[ch];
+        s += BestSubtree(m, pyr, ch, qx + cp.anchor.x(), qy + cp.anchor.y(), level);
+      }
+      best = std::max(best, s);
+    }
+  }
+  return best;
+}
+
+TEST(DetectParts, DynamicProgrammeEqualsBruteForce) {
+  std::mt19937 rng(11);
+  const int pad = 2;
+  const FeaturePyramid pyr = SyntheticPyramid(&rng, pad);
+  const PartModel model = TreeModel(&rng);
+  ASSERT_TRUE(model.Check().ok()) << model.Check().message();
+  DetectOptions opt;
+  opt.use_model_threshold = true;
+  opt.nms_overlap = 1.0;  // keep every placement
+  opt.clip_to_image = false;
+  const std::vector<Detection> dets = DetectParts(model, pyr, opt);
+  const Component& c = model.components[0];
+  const Grid root = FilterResponse(pyr.levels[1].features, c.root);
+  int scorable = 0;
+  for (int y = 0; y < root.rows(); ++y) {
+    for (int x = 0; x < root.cols(); ++x) {
+      double total = 0;
+      for (int k = 0; k < 2; ++k) {
+        total += BestSubtree(model, pyr, k, 2 * x - pad + 1 + c.parts[k].anchor.x(),
+                             2 * y - pad + 1 + c.parts[k].anchor.y(), 0);
+      }
+      if (std::isfinite(total)) ++scorable;
+    }
+  }
+  ASSERT_GT(scorable, root.rows() * root.cols() / 2);
+  int checked = 0;
+  for (const Detection& d : dets) {
+    // Recover the root cell from the box.
+    const int x = static_cast<int>(std::lround(d.box.x1 / 8.0)) + pad - 1;
+    const int y = static_cast<int>(std::lround(d.box.y1 / 8.0)) + pad - 1;
+    ASSERT_GE(x, 0);
+    ASSERT_LT(x, root.cols());
+    double expected = root(y, x) + c.bias + c.octave_bias[1];
+    for (int k = 0; k < 2; ++k) {
+      const Part& p = c.parts[k];
+      // Twice the resolution: parent cell u maps to 2u + 1 (unpadded).
+      expected += BestSubtree(model, pyr, k, 2 * x - pad + 1 + p.anchor.x(),
+                              2 * y - pad + 1 + p.anchor.y(), 0);
+    }
+    EXPECT_NEAR(d.score, expected, 1e-3 * (1 + std::abs(expected)));
+    // The placements reproduce the score.
+    const double parts_sum = d.parts[0].score + d.parts[1].score;
+    EXPECT_NEAR(d.score, root(y, x) + c.bias + c.octave_bias[1] + parts_sum, 1e-3);
+    ++checked;
+  }
+  EXPECT_EQ(checked, scorable);
+}
+
+TEST(DetectParts, FindsAPlantedObjectAndItsParts) {
+  // Features are zero except where the filters are copied in: the best root
+  // is where the root pattern was planted, the parts where theirs were.
+  std::mt19937 rng(12);
+  PartModel model = TreeModel(&rng);
+  model.components[0].parts.resize(2);
+  FeaturePyramid pyr;
+  pyr.interval = 1;
+  pyr.pad_x = pyr.pad_y = 0;
+  pyr.image_width = pyr.image_height = 1000;
+  pyr.levels.resize(2);
+  pyr.levels[0].features = FeatureMap(40, 40);
+  pyr.levels[0].cell_pixels = 4;
+  pyr.levels[1].features = FeatureMap(20, 20);
+  pyr.levels[1].cell_pixels = 8;
+  auto plant = [](FeatureMap* map, const FeatureMap& f, int x0, int y0) {
+    for (int y = 0; y < f.height; ++y)
+      for (int x = 0; x < f.width; ++x)
+        for (int d = 0; d < kHogDims; ++d) map->cell(x0 + x, y0 + y)[d] = f.cell(x, y)[d];
+  };
+  const Component& c = model.components[0];
+  plant(&pyr.levels[1].features, c.root, 7, 5);
+  // Part 0 exactly at its anchor, part 1 displaced by (+2, -1).
+  plant(&pyr.levels[0].features, c.parts[0].filter, 2 * 7 + 1 + c.parts[0].anchor.x(),
+        2 * 5 + 1 + c.parts[0].anchor.y());
+  plant(&pyr.levels[0].features, c.parts[1].filter, 2 * 7 + 1 + c.parts[1].anchor.x() + 2,
+        2 * 5 + 1 + c.parts[1].anchor.y() - 1);
+  DetectOptions opt;
+  opt.clip_to_image = false;
+  const std::vector<Detection> dets = DetectParts(model, pyr, opt);
+  ASSERT_FALSE(dets.empty());
+  const Detection& best = dets.front();
+  EXPECT_DOUBLE_EQ(best.box.x1, (7 + 1) * 8.0);
+  EXPECT_DOUBLE_EQ(best.box.y1, (5 + 1) * 8.0);
+  EXPECT_DOUBLE_EQ(best.parts[0].box.x1, (2 * 7 + 1 + c.parts[0].anchor.x() + 1) * 4.0);
+  EXPECT_DOUBLE_EQ(best.parts[1].box.x1, (2 * 7 + 1 + c.parts[1].anchor.x() + 2 + 1) * 4.0);
+  EXPECT_DOUBLE_EQ(best.parts[1].box.y1, (2 * 5 + 1 + c.parts[1].anchor.y() - 1 + 1) * 4.0);
+}
+
+TEST(NonMaximumSuppression, OverlapOfTheWeakerBox) {
+  std::vector<Detection> d(3);
+  d[0].box = {0, 0, 10, 10};
+  d[0].score = 1;
+  d[1].box = {5, 0, 15, 10};  // covers half of d[0]: overlap 0.5, not > 0.5
+  d[1].score = 2;
+  d[2].box = {1, 1, 9, 9};  // inside d[0]: overlap 1
+  d[2].score = 0.5;
+  const std::vector<Detection> kept = NonMaximumSuppression(d, 0.5, false);
+  ASSERT_EQ(kept.size(), 2u);
+  EXPECT_EQ(kept[0].score, 2);
+  EXPECT_EQ(kept[1].score, 1);
+  EXPECT_NEAR(IoU(d[0].box, d[1].box), 50.0 / 150.0, 1e-12);
+}
+
+std::string TempPath(const std::string& name) {
+  return (std::filesystem::temp_directory_path() / ("percept_r2d_" + name)).string();
+}
+
+TEST(PartModelFile, RoundTripsExactly) {
+  std::mt19937 rng(13);
+  const PartModel m = TreeModel(&rng);
+  const std::string path = TempPath("model.json");
+  ASSERT_TRUE(WritePartModel(m, path).ok());
+  StatusOr<PartModel> r = ReadAnyPartModel(path);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  ASSERT_EQ(r->components.size(), 1u);
+  const Component& a = m.components[0];
+  const Component& b = r->components[0];
+  EXPECT_EQ(b.root.data, a.root.data);
+  ASSERT_EQ(b.parts.size(), a.parts.size());
+  for (size_t i = 0; i < a.parts.size(); ++i) {
+    EXPECT_EQ(b.parts[i].filter.data, a.parts[i].filter.data);
+    EXPECT_EQ(b.parts[i].anchor, a.parts[i].anchor);
+    EXPECT_EQ(b.parts[i].deformation, a.parts[i].deformation);
+    EXPECT_EQ(b.parts[i].parent, a.parts[i].parent);
+    EXPECT_EQ(b.parts[i].level_offset, a.parts[i].level_offset);
+  }
+  EXPECT_EQ(b.octave_bias, a.octave_bias);
+  EXPECT_EQ(r->threshold, m.threshold);
+  std::filesystem::remove(path);
+}
+
+TEST(PartModelFile, TruncatedAndCorruptFilesGiveClearErrors) {
+  std::mt19937 rng(14);
+  const std::string path = TempPath("bad.json");
+  ASSERT_TRUE(WritePartModel(TreeModel(&rng), path).ok());
+  std::string text;
+  {
+    std::ifstream in(path);
+    text.assign(std::istreambuf_iterator<char>(in), {});
+  }
+  {
+    std::ofstream out(path, std::ios::trunc);
+    out << text.substr(0, text.size() / 2);
+  }
+  StatusOr<PartModel> r = ReadAnyPartModel(path);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find(path), std::string::npos);
+  EXPECT_NE(r.status().message().find("byte"), std::string::npos);
+  // Valid JSON, wrong filter size.
+  {
+    std::ofstream out(path, std::ios::trunc);
+    out << R"({"format":"percept-part-model","version":1,"sbin":8,"interval":10,"threshold":0,
+      "components":[{"bias":0,"root":{"width":2,"height":2,"weights":[1,2,3]}}]})";
+  }
+  r = ReadAnyPartModel(path);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("components[0].root.weights"), std::string::npos)
+      << r.status().message();
+  // Not a model at all.
+  {
+    std::ofstream out(path, std::ios::trunc);
+    out << "P6 garbage";
+  }
+  r = ReadAnyPartModel(path);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("not a part model"), std::string::npos);
+  // A truncated OpenCV XML.
+  {
+    std::ofstream out(path, std::ios::trunc);
+    out << "<?xml version=\"1.0\"?>\n<opencv_storage>\n<SBin>8</SBin>\n<RootFilters>\n  <_ type_id=\"opencv-matrix\"><rows>2";
+  }
+  r = ReadAnyPartModel(path);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find(path), std::string::npos) << r.status().message();
+  std::filesystem::remove(path);
+}
+
+}  // namespace
+}  // namespace percept::recognition2d
