@@ -12,11 +12,13 @@
 #   detect: the INRIA person part model (opencv-contrib-dpm-inriaperson/
 #           inriaperson.xml) on ../shared/datasets/2d/voc-dpm-demo/*.jpg and
 #           mmpose-coco-samples/*.jpg: percept DetectParts (threads =
-#           THREADS, pyramid included) vs cv::dpm::DPMDetector::detect (the
-#           cascade; created once, fed a fresh clone each run). Decoding is
+#           THREADS, pyramid included) with our star cascade and with exact
+#           inference, and our pyramid alone, vs cv::dpm::DPMDetector::detect
+#           (OpenCV's cascade; created once, fed a fresh clone each run). Decoding is
 #           excluded for both; threshold is the model's (-0.5) for both. Per
 #           image the detection counts and each OpenCV detection's best IoU
-#           with ours; overall the share matched at IoU >= 0.8 and >= 0.5.
+#           with ours (cascade, exact); overall the share matched at IoU >= 0.8
+#           and >= 0.5.
 # Prints every run, then medians and ratios opencv/percept, then a block for
 # docs/benchmarks.md.
 # Usage: tests/bench/parts2d.sh
@@ -74,17 +76,23 @@ for r in by("brute"):
           % (r["brute_ms"], r["percept_ms"], r["ratio"], r["gdt_mismatches"],
              r["gdt_with_minimisers_mismatches"], r["minimiser_mismatches"], r["edt_mismatches"], r["cells"]))
 print()
-print("%-30s %10s %10s %10s %8s %6s %6s %s" % ("image", "size", "percept_ms", "opencv_ms", "cv/ours",
-      "ours", "cv", "best IoU per OpenCV detection"))
+print("%-30s %9s %9s %9s %9s %9s %8s %8s %5s %5s %5s %s" % ("image", "size", "cascade", "exact",
+      "pyramid", "opencv", "cv/casc", "cv/exact", "casc", "exact", "cv", "best IoU per OpenCV det (cascade | exact)"))
 for r in by("detect"):
-    print("%-30s %10s %10s %10s %8s %6s %6s %s" % (r["image"], r["size"], r["percept_ms"], r["opencv_ms"],
-          r["ratio"], r["percept_dets"], r["opencv_dets"], r["best_iou"]))
+    print("%-30s %9s %9s %9s %9s %9s %8s %8s %5s %5s %5s %s | %s" % (r["image"], r["size"], r["percept_ms"],
+          r["exact_ms"], r["pyramid_ms"], r["opencv_ms"], r["ratio"], r["exact_ratio"], r["percept_dets"],
+          r["exact_dets"], r["opencv_dets"], r["best_iou"], r["exact_best_iou"]))
 t = by("detect_total")[0]
-print("mean over %s images: percept %s ms, opencv %s ms; ratio of sums %s, median ratio %s"
-      % (t["images"], t["percept_mean_ms"], t["opencv_mean_ms"], t["ratio_of_sums"], t["median_ratio"]))
-print("OpenCV detections matched by ours: %s/%s at IoU >= 0.8 (%.0f%%), %s/%s at IoU >= 0.5 (%.0f%%)"
+print("(ms per image, medians of the runs)")
+print("mean over %s images: percept cascade %s ms, percept exact %s ms (pyramid alone %s ms), opencv %s ms"
+      % (t["images"], t["percept_mean_ms"], t["exact_mean_ms"], t["pyramid_mean_ms"], t["opencv_mean_ms"]))
+print("opencv/cascade: ratio of sums %s, median ratio %s; opencv/exact: ratio of sums %s, median ratio %s"
+      % (t["ratio_of_sums"], t["median_ratio"], t["exact_ratio_of_sums"], t["exact_median_ratio"]))
+print("OpenCV detections matched by our cascade: %s/%s at IoU >= 0.8 (%.0f%%), %s/%s at IoU >= 0.5 (%.0f%%)"
       % (t["iou80"], t["opencv_dets"], 100 * float(t["share80"]), t["iou50"], t["opencv_dets"],
          100 * float(t["share50"])))
+print("OpenCV detections matched by our exact inference: %s/%s at IoU >= 0.8, %s/%s at IoU >= 0.5"
+      % (t["exact_iou80"], t["opencv_dets"], t["exact_iou50"], t["opencv_dets"]))
 
 print()
 print("---- for docs/benchmarks.md ----")
@@ -101,12 +109,16 @@ for r in by("gdt"):
     print("| weighted GDT %s, with / without minimisers | %.1f / %.1f ms (%.1f / %.1f ms/MP) | - | - |"
           % (r["size"], float(r["with_minimisers_ms"]), float(r["values_only_ms"]),
              float(r["with_minimisers_ms_per_mpix"]), float(r["values_only_ms_per_mpix"])))
-print("| DPM inriaperson, mean of %s per-image medians | %.1f ms | %.1f ms | %.2f (sums), %.2f (median) |"
+print("| DPM inriaperson, star cascade, mean of %s per-image medians | %.1f ms | %.1f ms | %.2f (sums), %.2f (median) |"
       % (t["images"], float(t["percept_mean_ms"]), float(t["opencv_mean_ms"]),
          float(t["ratio_of_sums"]), float(t["median_ratio"])))
+print("| DPM inriaperson, exact inference, mean of %s per-image medians | %.1f ms | %.1f ms | %.2f (sums), %.2f (median) |"
+      % (t["images"], float(t["exact_mean_ms"]), float(t["opencv_mean_ms"]),
+         float(t["exact_ratio_of_sums"]), float(t["exact_median_ratio"])))
 for r in by("brute"):
     print()
     print("Brute force 40x30: %s mismatches (GDT), %s (EDT) of %s cells." % (r["gdt_mismatches"], r["edt_mismatches"], r["cells"]))
-print("OpenCV detections matched by percept's: %.0f%% at IoU >= 0.8, %.0f%% at IoU >= 0.5 (%s detections)."
-      % (100 * float(t["share80"]), 100 * float(t["share50"]), t["opencv_dets"]))
+print("OpenCV detections matched by percept's cascade: %.0f%% at IoU >= 0.8, %.0f%% at IoU >= 0.5 (%s detections);"
+      " by exact inference: %s and %s of them."
+      % (100 * float(t["share80"]), 100 * float(t["share50"]), t["opencv_dets"], t["exact_iou80"], t["exact_iou50"]))
 PY

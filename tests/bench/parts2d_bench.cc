@@ -18,10 +18,12 @@
 // detect: the model read once by ReadAnyPartModel (percept) and by
 //   cv::dpm::DPMDetector::create (OpenCV, created once); every image decoded
 //   once (ReadImage and cv::imread). Times cover DetectParts (pyramid
-//   included) and DPMDetector::detect on a fresh clone of the image (detect
-//   converts its argument in place; the clone is made outside the timing).
-//   One untimed warm-up run per tool and image. Then per image the detection
-//   counts and, for every OpenCV detection, its best IoU with ours.
+//   included) with the star cascade ("percept") and with exact inference
+//   ("exact"), BuildPyramidFor alone ("pyramid"), and DPMDetector::detect on
+//   a fresh clone of the image (detect converts its argument in place; the
+//   clone is made outside the timing). One untimed warm-up run per tool and
+//   image. Then per image the detection counts and, for every OpenCV
+//   detection, its best IoU with ours (cascade and exact).
 //
 // Every run is printed ("run ..." lines), then the medians ("result ..."
 // lines, key=value) that the script summarises.
@@ -257,6 +259,26 @@ std::string BaseName(const std::string& path) {
   return path.substr(prev == std::string::npos ? 0 : prev + 1);
 }
 
+// Best IoU of each OpenCV detection with ours; counts at IoU >= 0.8 / 0.5.
+std::string MatchIoUs(const std::vector<cv::dpm::DPMDetector::ObjectDetection>& theirs,
+                      const std::vector<r2d::Detection>& ours, int* m80, int* m50) {
+  std::string ious;
+  *m80 = *m50 = 0;
+  for (const auto& o : theirs) {
+    const r2d::Box b{static_cast<double>(o.rect.x), static_cast<double>(o.rect.y),
+                     static_cast<double>(o.rect.x + o.rect.width),
+                     static_cast<double>(o.rect.y + o.rect.height)};
+    double best = 0.0;
+    for (const auto& d : ours) best = std::max(best, r2d::IoU(d.box, b));
+    if (best >= 0.8) ++*m80;
+    if (best >= 0.5) ++*m50;
+    char buf[32];
+    std::snprintf(buf, sizeof buf, "%s%.3f", ious.empty() ? "" : ",", best);
+    ious += buf;
+  }
+  return ious.empty() ? "-" : ious;
+}
+
 int RunDetect(const std::string& model_path, int threads, int repeats,
               const std::vector<std::string>& images) {
   cv::setNumThreads(threads);
@@ -265,14 +287,18 @@ int RunDetect(const std::string& model_path, int threads, int repeats,
   const r2d::PartModel model = std::move(model_or).value();
   cv::Ptr<cv::dpm::DPMDetector> detector = cv::dpm::DPMDetector::create({model_path});
   if (detector.empty() || detector->getClassCount() == 0) Die("OpenCV could not load " + model_path);
-  r2d::DetectOptions options;
-  options.threads = threads;
-  std::printf("# detect: model=%s components=%zu threshold=%g threads=%d repeats=%d\n",
-              model_path.c_str(), model.components.size(), model.threshold, threads, repeats);
+  r2d::DetectOptions exact;
+  exact.threads = threads;
+  exact.inference = r2d::Inference::kExact;
+  r2d::DetectOptions cascade = exact;
+  cascade.inference = r2d::Inference::kCascade;
+  std::printf("# detect: model=%s components=%zu threshold=%g cascade=%d threads=%d repeats=%d\n",
+              model_path.c_str(), model.components.size(), model.threshold,
+              model.HasCascade() ? 1 : 0, threads, repeats);
 
-  int total_cv = 0, matched80 = 0, matched50 = 0;
-  std::vector<double> ratios;
-  double sum_ours = 0, sum_cv = 0;
+  int total_cv = 0, matched80 = 0, matched50 = 0, exact80 = 0, exact50 = 0;
+  std::vector<double> ratios, exact_ratios;
+  double sum_ours = 0, sum_exact = 0, sum_cv = 0, sum_pyr = 0;
   for (const std::string& path : images) {
     auto image_or = r2d::ReadImage(path);
     if (!image_or.ok()) Die(image_or.status().ToString());
@@ -281,40 +307,44 @@ int RunDetect(const std::string& model_path, int threads, int repeats,
     if (mat.empty()) Die("cv::imread failed on " + path);
     const std::string name = BaseName(path);
 
-    std::vector<r2d::Detection> ours;
-    const auto t_ours = TimeRuns(repeats, {}, [&] { ours = r2d::DetectParts(model, image, options); });
+    std::vector<r2d::Detection> ours, ours_exact;
+    const auto t_ours = TimeRuns(repeats, {}, [&] { ours = r2d::DetectParts(model, image, cascade); });
+    const auto t_exact =
+        TimeRuns(repeats, {}, [&] { ours_exact = r2d::DetectParts(model, image, exact); });
+    r2d::FeaturePyramid pyramid;
+    const auto t_pyr =
+        TimeRuns(repeats, {}, [&] { pyramid = r2d::BuildPyramidFor(model, image, threads); });
     cv::Mat work;
     std::vector<cv::dpm::DPMDetector::ObjectDetection> theirs;
     const auto t_cv = TimeRuns(repeats, [&] { work = mat.clone(); theirs.clear(); },
                                [&] { detector->detect(work, theirs); });
-    PrintRuns("detect " + name + " percept", t_ours);
+    PrintRuns("detect " + name + " percept cascade", t_ours);
+    PrintRuns("detect " + name + " percept exact", t_exact);
+    PrintRuns("detect " + name + " percept pyramid only", t_pyr);
     PrintRuns("detect " + name + " opencv", t_cv);
 
-    std::string ious;
-    int m80 = 0, m50 = 0;
-    for (const auto& o : theirs) {
-      const r2d::Box b{static_cast<double>(o.rect.x), static_cast<double>(o.rect.y),
-                       static_cast<double>(o.rect.x + o.rect.width),
-                       static_cast<double>(o.rect.y + o.rect.height)};
-      double best = 0.0;
-      for (const auto& d : ours) best = std::max(best, r2d::IoU(d.box, b));
-      if (best >= 0.8) ++m80;
-      if (best >= 0.5) ++m50;
-      char buf[32];
-      std::snprintf(buf, sizeof buf, "%s%.3f", ious.empty() ? "" : ",", best);
-      ious += buf;
-    }
+    int m80, m50, e80, e50;
+    const std::string ious = MatchIoUs(theirs, ours, &m80, &m50);
+    const std::string exact_ious = MatchIoUs(theirs, ours_exact, &e80, &e50);
     total_cv += static_cast<int>(theirs.size());
     matched80 += m80;
     matched50 += m50;
-    const double m_ours = Median(t_ours), m_cv = Median(t_cv);
+    exact80 += e80;
+    exact50 += e50;
+    const double m_ours = Median(t_ours), m_exact = Median(t_exact), m_cv = Median(t_cv),
+                 m_pyr = Median(t_pyr);
     sum_ours += m_ours;
+    sum_exact += m_exact;
     sum_cv += m_cv;
+    sum_pyr += m_pyr;
     ratios.push_back(m_cv / m_ours);
-    std::printf("result kind=detect image=%s size=%dx%d percept_ms=%.1f opencv_ms=%.1f ratio=%.2f "
-                "percept_dets=%zu opencv_dets=%zu iou80=%d iou50=%d best_iou=%s\n",
-                name.c_str(), image.width, image.height, m_ours, m_cv, m_cv / m_ours, ours.size(),
-                theirs.size(), m80, m50, ious.empty() ? "-" : ious.c_str());
+    exact_ratios.push_back(m_cv / m_exact);
+    std::printf("result kind=detect image=%s size=%dx%d percept_ms=%.1f exact_ms=%.1f pyramid_ms=%.1f "
+                "opencv_ms=%.1f ratio=%.2f exact_ratio=%.2f percept_dets=%zu exact_dets=%zu "
+                "opencv_dets=%zu iou80=%d iou50=%d best_iou=%s exact_iou80=%d exact_best_iou=%s\n",
+                name.c_str(), image.width, image.height, m_ours, m_exact, m_pyr, m_cv, m_cv / m_ours,
+                m_cv / m_exact, ours.size(), ours_exact.size(), theirs.size(), m80, m50,
+                ious.c_str(), e80, exact_ious.c_str());
     for (size_t i = 0; i < theirs.size(); ++i) {
       const auto& o = theirs[i];
       std::printf("  opencv det %zu: rect=[%d,%d %dx%d] score=%.3f\n", i, o.rect.x, o.rect.y,
@@ -322,17 +352,24 @@ int RunDetect(const std::string& model_path, int threads, int repeats,
     }
     for (size_t i = 0; i < ours.size(); ++i) {
       const auto& d = ours[i];
-      std::printf("  percept det %zu: box=[%.0f,%.0f %.0fx%.0f] score=%.3f component=%d\n", i,
+      std::printf("  percept cascade det %zu: box=[%.0f,%.0f %.0fx%.0f] score=%.3f component=%d\n", i,
+                  d.box.x1, d.box.y1, d.box.width(), d.box.height(), d.score, d.component);
+    }
+    for (size_t i = 0; i < ours_exact.size(); ++i) {
+      const auto& d = ours_exact[i];
+      std::printf("  percept exact det %zu: box=[%.0f,%.0f %.0fx%.0f] score=%.3f component=%d\n", i,
                   d.box.x1, d.box.y1, d.box.width(), d.box.height(), d.score, d.component);
     }
   }
   const int n = static_cast<int>(images.size());
-  std::printf("result kind=detect_total images=%d percept_mean_ms=%.1f opencv_mean_ms=%.1f "
-              "ratio_of_sums=%.2f median_ratio=%.2f opencv_dets=%d iou80=%d iou50=%d "
-              "share80=%.3f share50=%.3f\n",
-              n, sum_ours / n, sum_cv / n, sum_cv / sum_ours, Median(ratios), total_cv, matched80,
+  std::printf("result kind=detect_total images=%d percept_mean_ms=%.1f exact_mean_ms=%.1f "
+              "pyramid_mean_ms=%.1f opencv_mean_ms=%.1f ratio_of_sums=%.2f median_ratio=%.2f "
+              "exact_ratio_of_sums=%.2f exact_median_ratio=%.2f opencv_dets=%d iou80=%d iou50=%d "
+              "share80=%.3f share50=%.3f exact_iou80=%d exact_iou50=%d\n",
+              n, sum_ours / n, sum_exact / n, sum_pyr / n, sum_cv / n, sum_cv / sum_ours,
+              Median(ratios), sum_cv / sum_exact, Median(exact_ratios), total_cv, matched80,
               matched50, total_cv ? matched80 / static_cast<double>(total_cv) : 0.0,
-              total_cv ? matched50 / static_cast<double>(total_cv) : 0.0);
+              total_cv ? matched50 / static_cast<double>(total_cv) : 0.0, exact80, exact50);
   return 0;
 }
 

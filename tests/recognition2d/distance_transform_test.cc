@@ -175,6 +175,87 @@ TEST(BinaryDistanceTransform, EmptyMaskIsInfinite) {
   EXPECT_TRUE((L1DistanceTransform(Mask::Zero(4, 5)) == kInf).all());
 }
 
+// The 2D transform is exactly the separable composition of the 1D transform
+// (columns, then rows), bit for bit, including +infinity regions.
+TEST(DistanceTransform2D, EqualsSeparable1DBitForBit) {
+  std::mt19937 rng(21);
+  std::uniform_real_distribution<float> u(0.f, 50.f);
+  const int sizes[][2] = {{1, 1}, {1, 9}, {9, 1}, {17, 33}, {40, 23}, {64, 70}};
+  for (const auto& sz : sizes) {
+    const int h = sz[0], w = sz[1];
+    Grid f(h, w);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) f(y, x) = (rng() % 5 == 0 || x == 3) ? kInf : u(rng);
+    const QuadraticCost cx{0.3, 0.1}, cy{0.05, -0.2};
+    Grid tmp(h, w), ref(h, w);
+    IndexGrid col_arg(h, w), ref_ax(h, w), ref_ay(h, w);
+    EnvelopeWork work;
+    for (int x = 0; x < w; ++x)
+      DistanceTransform1D(f.data() + x, h, w, cy, tmp.data() + x, w, col_arg.data() + x, w, &work);
+    for (int y = 0; y < h; ++y)
+      DistanceTransform1D(tmp.data() + y * w, w, 1, cx, ref.data() + y * w, 1,
+                          ref_ax.data() + y * w, 1, &work);
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) ref_ay(y, x) = ref_ax(y, x) < 0 ? -1 : col_arg(y, ref_ax(y, x));
+    const DistanceTransformResult r = DistanceTransform2D(f, cx, cy);
+    Grid values;
+    DistanceTransform2D(f, cx, cy, &values);
+    for (int y = 0; y < h; ++y) {
+      for (int x = 0; x < w; ++x) {
+        ASSERT_EQ(r.value(y, x), ref(y, x)) << h << "x" << w << " " << x << "," << y;
+        ASSERT_EQ(values(y, x), ref(y, x)) << h << "x" << w << " " << x << "," << y;
+        ASSERT_EQ(r.arg_x(y, x), ref_ax(y, x)) << h << "x" << w << " " << x << "," << y;
+        ASSERT_EQ(r.arg_y(y, x), ref_ay(y, x)) << h << "x" << w << " " << x << "," << y;
+      }
+    }
+  }
+}
+
+TEST(BinaryDistanceTransform, ThinShapesAndManyThreads) {
+  std::mt19937 rng(22);
+  const int sizes[][2] = {{1, 1}, {1, 50}, {50, 1}, {2, 130}, {130, 3}, {31, 200}};
+  for (const auto& sz : sizes) {
+    const int h = sz[0], w = sz[1];
+    for (int variant = 0; variant < 3; ++variant) {
+      Mask m = Mask::Zero(h, w);
+      if (variant == 0) m(h / 2, w / 2) = 1;
+      if (variant == 1) m(h - 1, 0) = 1;
+      if (variant == 2)
+        for (int y = 0; y < h; ++y)
+          for (int x = 0; x < w; ++x) m(y, x) = rng() % 17 == 0;
+      const Grid d = SquaredEuclideanDistanceTransform(m, 3);
+      const Grid e = EuclideanDistanceTransform(m, 3);
+      for (int y = 0; y < h; ++y) {
+        for (int x = 0; x < w; ++x) {
+          float best = kInf;
+          for (int qy = 0; qy < h; ++qy)
+            for (int qx = 0; qx < w; ++qx)
+              if (m(qy, qx)) best = std::min(best, static_cast<float>((x - qx) * (x - qx) + (y - qy) * (y - qy)));
+          ASSERT_EQ(d(y, x), best) << h << "x" << w << " " << variant << " " << x << "," << y;
+          ASSERT_EQ(e(y, x), std::sqrt(best)) << h << "x" << w << " " << variant;
+        }
+      }
+    }
+  }
+}
+
+TEST(BinaryDistanceTransform, VeryWideMaskUsesWideIntegers) {
+  const int h = 2, w = 30010;  // h + w beyond the 32-bit integer path
+  Mask m = Mask::Zero(h, w);
+  const int px[] = {5, 17000, 30009};
+  const int py[] = {1, 0, 1};
+  for (int i = 0; i < 3; ++i) m(py[i], px[i]) = 1;
+  const Grid d = SquaredEuclideanDistanceTransform(m, 2);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      double best = std::numeric_limits<double>::infinity();
+      for (int i = 0; i < 3; ++i)
+        best = std::min(best, static_cast<double>(x - px[i]) * (x - px[i]) + (y - py[i]) * (y - py[i]));
+      ASSERT_EQ(d(y, x), static_cast<float>(best)) << x << "," << y;
+    }
+  }
+}
+
 TEST(Chamfer, FindsTheTemplateWhereItWasDrawn) {
   // A square outline drawn at (37, 21) in an image of clutter.
   std::mt19937 rng(6);

@@ -7,6 +7,7 @@
 
 #include "percept/core/parallel.h"
 #include "percept/recognition2d/distance_transform.h"
+#include "cascade.h"
 #include "planar.h"
 
 namespace percept::recognition2d {
@@ -136,6 +137,9 @@ void BackTrack(const Component& comp, const ComponentLevel& cl, const FeaturePyr
   }
 }
 
+std::vector<Detection> Finish(std::vector<Detection> all, const FeaturePyramid& pyramid,
+                              const DetectOptions& options);
+
 }  // namespace
 
 double IoU(const Box& a, const Box& b) {
@@ -173,7 +177,9 @@ std::vector<Detection> NonMaximumSuppression(std::vector<Detection> detections, 
   return kept;
 }
 
-FeaturePyramid BuildPyramidFor(const PartModel& model, const Image& image, int threads) {
+namespace {
+
+PyramidOptions PyramidOptionsFor(const PartModel& model, int threads) {
   PyramidOptions opt;
   opt.sbin = model.sbin;
   opt.interval = model.interval;
@@ -183,25 +189,39 @@ FeaturePyramid BuildPyramidFor(const PartModel& model, const Image& image, int t
   opt.pad_x = max_root.x() + 1;
   opt.pad_y = max_root.y() + 1;
   opt.threads = threads;
-  return BuildPyramid(image, opt);
+  return opt;
+}
+
+}  // namespace
+
+FeaturePyramid BuildPyramidFor(const PartModel& model, const Image& image, int threads) {
+  return BuildPyramid(image, PyramidOptionsFor(model, threads));
 }
 
 std::vector<Detection> DetectParts(const PartModel& model, const Image& image,
                                    const DetectOptions& options) {
-  return DetectParts(model, BuildPyramidFor(model, image, options.threads), options);
+  // A pooled pyramid: repeated detections reuse its memory.
+  std::unique_ptr<FeaturePyramid> pyramid = internal::AcquirePyramid();
+  internal::BuildPyramidInto(image, PyramidOptionsFor(model, options.threads), pyramid.get());
+  std::vector<Detection> dets = DetectParts(model, *pyramid, options);
+  internal::ReleasePyramid(std::move(pyramid));
+  return dets;
 }
 
 std::vector<Detection> DetectParts(const PartModel& model, const FeaturePyramid& pyramid,
                                    const DetectOptions& options) {
   const int nlevels = static_cast<int>(pyramid.levels.size());
   if (nlevels == 0) return {};
+  const double threshold = options.use_model_threshold ? model.threshold : options.threshold;
+  if (options.inference != Inference::kExact && model.HasCascade()) {
+    return Finish(internal::DetectCascade(model, pyramid, options, threshold), pyramid, options);
+  }
   const int threads = ResolveThreads(options.threads, static_cast<size_t>(nlevels));
   std::vector<internal::PlanarFeatures> planar(static_cast<size_t>(nlevels));
   Status ignored = ParallelFor(planar.size(), threads, [&](size_t l, int) {
     planar[l] = internal::ToPlanar(pyramid.levels[l].features);
     return Status::Ok();
   });
-  const double threshold = options.use_model_threshold ? model.threshold : options.threshold;
   // Root levels: those whose part levels exist.
   const int first = model.MaxLevelOffset() > 0 ? pyramid.interval : 0;
   struct Job {
@@ -239,6 +259,14 @@ std::vector<Detection> DetectParts(const PartModel& model, const FeaturePyramid&
     return Status::Ok();
   });
   (void)ignored;
+  return Finish(std::move(all), pyramid, options);
+}
+
+namespace {
+
+// Sorts, suppresses non-maxima, clips and truncates.
+std::vector<Detection> Finish(std::vector<Detection> all, const FeaturePyramid& pyramid,
+                              const DetectOptions& options) {
   // A deterministic order whatever the thread schedule.
   std::sort(all.begin(), all.end(), [](const Detection& a, const Detection& b) {
     if (a.score != b.score) return a.score > b.score;
@@ -260,5 +288,7 @@ std::vector<Detection> DetectParts(const PartModel& model, const FeaturePyramid&
   }
   return kept;
 }
+
+}  // namespace
 
 }  // namespace percept::recognition2d

@@ -36,7 +36,57 @@ std::string FilterShape(const FeatureMap& f) {
   return std::to_string(f.width) + "x" + std::to_string(f.height);
 }
 
+// Empty when the component's cascade fits it and the model's projection.
+std::string CascadeProblem(const Component& comp, int pca_dims) {
+  const ComponentCascade& cc = comp.cascade;
+  const size_t np = comp.parts.size();
+  auto fits = [&](const PcaFilter& f, int w, int h) {
+    return f.width == w && f.height == h && f.dims == pca_dims &&
+           f.data.size() == static_cast<size_t>(w) * h * pca_dims;
+  };
+  if (!fits(cc.root, comp.root.width, comp.root.height))
+    return "the PCA root filter does not match the root filter and the PCA dimension";
+  if (cc.parts.size() != np) return "the cascade has " + std::to_string(cc.parts.size()) +
+                                    " PCA part filters for " + std::to_string(np) + " parts";
+  for (size_t i = 0; i < np; ++i) {
+    if (!fits(cc.parts[i], comp.parts[i].filter.width, comp.parts[i].filter.height))
+      return "PCA part filter " + std::to_string(i) + " does not match its part filter";
+  }
+  const size_t stages = 2 * np + 2;
+  if (cc.order.size() != stages) return "the part order needs " + std::to_string(stages) + " entries";
+  if (cc.thresholds.size() < 2 * stages - 1)
+    return "the pruning thresholds need " + std::to_string(2 * stages - 1) + " entries";
+  // Each of root and parts once among the PCA stages and once among the full ones.
+  for (int half = 0; half < 2; ++half) {
+    std::vector<int> seen(np + 1, 0);
+    const size_t begin = half == 0 ? 1 : np + 1;
+    const size_t end = half == 0 ? np + 1 : stages;
+    for (size_t s = begin; s < end; ++s) {
+      const int o = cc.order[s];
+      if (o < -1 || o >= static_cast<int>(np)) return "part order entry " + std::to_string(s) + " is out of range";
+      ++seen[static_cast<size_t>(o + 1)];
+    }
+    for (size_t k = half == 0 ? 1 : 0; k <= np; ++k) {
+      if (seen[k] != 1) return "the part order does not place each filter exactly once";
+    }
+  }
+  return "";
+}
+
 }  // namespace
+
+bool PartModel::HasCascade() const {
+  if (pca_dims <= 0 || pca_coeff.size() != static_cast<size_t>(kHogDims) * pca_dims) return false;
+  if (components.empty()) return false;
+  for (const Component& c : components) {
+    if (c.cascade.empty()) return false;
+    for (const Part& p : c.parts) {
+      if (p.parent != -1) return false;
+    }
+    if (!CascadeProblem(c, pca_dims).empty()) return false;
+  }
+  return true;
+}
 
 Status PartModel::Check() const {
   if (sbin < 2) return InvalidArgument("part model '" + name + "': sbin " + std::to_string(sbin) + " < 2");
@@ -71,6 +121,13 @@ Status PartModel::Check() const {
           !std::isfinite(p.deformation[2])) {
         return InvalidArgument(pw + ": the quadratic deformation weights must be finite and > 0");
       }
+    }
+    if (!comp.cascade.empty()) {
+      if (pca_dims <= 0 || pca_coeff.size() != static_cast<size_t>(kHogDims) * pca_dims)
+        return InvalidArgument(where + ": has a cascade but the model has no PCA projection (" +
+                               std::to_string(kHogDims) + " x pca_dims coefficients)");
+      const std::string problem = CascadeProblem(comp, pca_dims);
+      if (!problem.empty()) return InvalidArgument(where + ": " + problem);
     }
   }
   return Status::Ok();
@@ -112,6 +169,51 @@ StatusOr<FeatureMap> FilterFromJson(const json& j, const std::string& where) {
   return f;
 }
 
+json PcaFilterToJson(const PcaFilter& f) {
+  return json{{"width", f.width}, {"height", f.height}, {"dims", f.dims}, {"weights", f.data}};
+}
+
+StatusOr<PcaFilter> PcaFilterFromJson(const json& j, const std::string& where) {
+  if (!j.is_object() || !j.contains("width") || !j.contains("height") || !j.contains("dims") ||
+      !j.contains("weights"))
+    return ParseError(where + ": expected an object with width, height, dims and weights");
+  if (!j["width"].is_number_integer() || !j["height"].is_number_integer() ||
+      !j["dims"].is_number_integer())
+    return ParseError(where + ": width, height and dims must be integers");
+  const long long w = j["width"].get<long long>();
+  const long long h = j["height"].get<long long>();
+  const long long d = j["dims"].get<long long>();
+  if (w < 1 || h < 1 || w > 4096 || h > 4096 || d < 1 || d > kHogDims)
+    return ParseError(where + ": PCA filter " + std::to_string(w) + "x" + std::to_string(h) + "x" +
+                      std::to_string(d) + " is outside 1..4096 cells, 1..32 dims");
+  const json& weights = j["weights"];
+  const size_t expected = static_cast<size_t>(w * h * d);
+  if (!weights.is_array() || weights.size() != expected)
+    return ParseError(where + ".weights: expected " + std::to_string(expected) + " numbers");
+  PcaFilter f;
+  f.width = static_cast<int>(w);
+  f.height = static_cast<int>(h);
+  f.dims = static_cast<int>(d);
+  f.data.resize(expected);
+  for (size_t i = 0; i < expected; ++i) {
+    if (!weights[i].is_number())
+      return ParseError(where + ".weights[" + std::to_string(i) + "]: expected a number");
+    f.data[i] = weights[i].get<float>();
+  }
+  return f;
+}
+
+template <typename T>
+Status NumberArray(const json& j, const std::string& where, std::vector<T>* out) {
+  if (!j.is_array()) return ParseError(where + ": expected an array of numbers");
+  out->clear();
+  for (size_t i = 0; i < j.size(); ++i) {
+    if (!j[i].is_number()) return ParseError(where + "[" + std::to_string(i) + "]: expected a number");
+    out->push_back(j[i].get<T>());
+  }
+  return Status::Ok();
+}
+
 template <typename T>
 Status GetNumber(const json& j, const char* key, const std::string& where, T* out) {
   if (!j.contains(key)) return ParseError(where + ": missing \"" + key + "\"");
@@ -131,6 +233,10 @@ Status WritePartModel(const PartModel& model, const std::string& path) {
   j["interval"] = model.interval;
   // JSON has no infinity: "no threshold" (-inf) is written as null.
   j["threshold"] = std::isfinite(model.threshold) ? json(model.threshold) : json(nullptr);
+  if (model.pca_dims > 0) {
+    j["pca_dims"] = model.pca_dims;
+    j["pca_coeff"] = model.pca_coeff;
+  }
   json comps = json::array();
   for (const Component& c : model.components) {
     json jc;
@@ -148,6 +254,17 @@ Status WritePartModel(const PartModel& model, const std::string& path) {
                            {"filter", FilterToJson(p.filter)}});
     }
     jc["parts"] = std::move(parts);
+    if (!c.cascade.empty()) {
+      json cp = json::array();
+      for (const PcaFilter& f : c.cascade.parts) cp.push_back(PcaFilterToJson(f));
+      // JSON has no infinity: an open threshold (-inf) is written as null.
+      json thr = json::array();
+      for (double t : c.cascade.thresholds) thr.push_back(std::isfinite(t) ? json(t) : json(nullptr));
+      jc["cascade"] = json{{"root", PcaFilterToJson(c.cascade.root)},
+                           {"parts", std::move(cp)},
+                           {"thresholds", std::move(thr)},
+                           {"order", c.cascade.order}};
+    }
     comps.push_back(std::move(jc));
   }
   j["components"] = std::move(comps);
@@ -169,6 +286,13 @@ StatusOr<PartModel> PartModelFromJson(const json& j, const std::string& path) {
     m.threshold = -std::numeric_limits<double>::infinity();
   } else if (s.ok()) {
     s = GetNumber(j, "threshold", path, &m.threshold);
+  }
+  if (s.ok() && j.contains("pca_dims")) {
+    s = GetNumber(j, "pca_dims", path, &m.pca_dims);
+    if (s.ok()) {
+      if (!j.contains("pca_coeff")) return ParseError(path + ": \"pca_dims\" without \"pca_coeff\"");
+      s = NumberArray(j["pca_coeff"], path + ": pca_coeff", &m.pca_coeff);
+    }
   }
   if (!s.ok()) return s;
   if (!j.contains("components") || !j["components"].is_array())
@@ -217,6 +341,32 @@ StatusOr<PartModel> PartModelFromJson(const json& j, const std::string& path) {
         comp.parts.push_back(std::move(p));
       }
     }
+    if (jc.contains("cascade")) {
+      const json& jk = jc["cascade"];
+      const std::string cw = where + ".cascade";
+      if (!jk.is_object() || !jk.contains("root") || !jk.contains("parts") ||
+          !jk.contains("thresholds") || !jk.contains("order") || !jk["parts"].is_array() ||
+          !jk["thresholds"].is_array())
+        return ParseError(cw + ": expected an object with root, parts, thresholds and order");
+      StatusOr<PcaFilter> r = PcaFilterFromJson(jk["root"], cw + ".root");
+      if (!r.ok()) return r.status();
+      comp.cascade.root = std::move(*r);
+      for (size_t i = 0; i < jk["parts"].size(); ++i) {
+        StatusOr<PcaFilter> f = PcaFilterFromJson(jk["parts"][i], cw + ".parts[" + std::to_string(i) + "]");
+        if (!f.ok()) return f.status();
+        comp.cascade.parts.push_back(std::move(*f));
+      }
+      for (const json& t : jk["thresholds"]) {
+        if (t.is_null()) {
+          comp.cascade.thresholds.push_back(-std::numeric_limits<double>::infinity());
+        } else if (t.is_number()) {
+          comp.cascade.thresholds.push_back(t.get<double>());
+        } else {
+          return ParseError(cw + ".thresholds: expected numbers (or null for -infinity)");
+        }
+      }
+      if (Status st = NumberArray(jk["order"], cw + ".order", &comp.cascade.order); !st.ok()) return st;
+    }
     m.components.push_back(std::move(comp));
   }
   if (Status st = m.Check(); !st.ok()) return ParseError(path + ": " + st.message());
@@ -262,6 +412,27 @@ StatusOr<FeatureMap> FilterFromMat(const cv::Mat& m, const std::string& where) {
 }
 
 // A sequence of numbers (a plain list, or one-row/one-column matrix).
+std::vector<double> Numbers(const cv::FileNode& n);
+
+// A matrix node as a PCA filter of `rows` x (cols / dims) cells.
+StatusOr<PcaFilter> PcaFilterFromMat(const cv::Mat& m, int dims, const std::string& where) {
+  if (m.empty() || m.channels() != 1 || dims < 1 || m.cols % dims != 0) {
+    return ParseError(where + ": expected a matrix of (height) x (width * " + std::to_string(dims) +
+                      ") weights, found " + std::to_string(m.rows) + " x " + std::to_string(m.cols));
+  }
+  cv::Mat d;
+  m.convertTo(d, CV_64F);
+  PcaFilter f;
+  f.width = m.cols / dims;
+  f.height = m.rows;
+  f.dims = dims;
+  f.data.resize(static_cast<size_t>(m.rows) * m.cols);
+  for (int y = 0; y < m.rows; ++y) {
+    for (int x = 0; x < m.cols; ++x) f.data[static_cast<size_t>(y) * m.cols + x] = static_cast<float>(d.at<double>(y, x));
+  }
+  return f;
+}
+
 std::vector<double> Numbers(const cv::FileNode& n) {
   std::vector<double> v;
   if (n.isSeq()) {
@@ -362,6 +533,53 @@ StatusOr<PartModel> ReadOpenCvDpmModel(const std::string& path) {
         comp.parts.push_back(std::move(p));
       }
       m.components.push_back(std::move(comp));
+    }
+    // The cascade, when the file has all of it.
+    const cv::FileNode pca = fs["PCAcoeff"];
+    const cv::FileNode root_pca = fs["RootPCAFilters"];
+    const cv::FileNode part_pca = fs["PartPCAFilters"];
+    const cv::FileNode prun = fs["PrunThreshold"];
+    const cv::FileNode order = fs["PartOrder"];
+    if (!pca.empty() && !fs["PCADim"].empty() && !root_pca.empty() && !part_pca.empty() &&
+        !prun.empty() && !order.empty()) {
+      const int dims = static_cast<int>(fs["PCADim"]);
+      cv::Mat coeff;
+      pca >> coeff;
+      if (dims < 1 || dims > kHogDims || coeff.rows != kHogDims || coeff.cols != dims)
+        return ParseError(path + ": <PCAcoeff> is " + std::to_string(coeff.rows) + " x " +
+                          std::to_string(coeff.cols) + ", expected 32 x <PCADim> (" +
+                          std::to_string(dims) + ")");
+      cv::Mat cd;
+      coeff.convertTo(cd, CV_64F);
+      m.pca_dims = dims;
+      m.pca_coeff.resize(static_cast<size_t>(kHogDims) * dims);
+      for (int r = 0; r < kHogDims; ++r)
+        for (int c = 0; c < dims; ++c)
+          m.pca_coeff[static_cast<size_t>(r) * dims + c] = static_cast<float>(cd.at<double>(r, c));
+      if (static_cast<int>(root_pca.size()) != ncomp || static_cast<int>(prun.size()) != ncomp ||
+          static_cast<int>(order.size()) != ncomp || static_cast<int>(part_pca.size()) != pid)
+        return ParseError(path + ": <RootPCAFilters>, <PrunThreshold> and <PartOrder> need " +
+                          std::to_string(ncomp) + " entries and <PartPCAFilters> " +
+                          std::to_string(pid));
+      int q = 0;
+      for (int c = 0; c < ncomp; ++c) {
+        Component& comp = m.components[static_cast<size_t>(c)];
+        cv::Mat rm;
+        root_pca[c] >> rm;
+        StatusOr<PcaFilter> r = PcaFilterFromMat(rm, dims, path + ": <RootPCAFilters> entry " + std::to_string(c));
+        if (!r.ok()) return r.status();
+        comp.cascade.root = std::move(*r);
+        for (size_t i = 0; i < comp.parts.size(); ++i, ++q) {
+          cv::Mat pm;
+          part_pca[q] >> pm;
+          StatusOr<PcaFilter> f = PcaFilterFromMat(pm, dims, path + ": <PartPCAFilters> entry " + std::to_string(q));
+          if (!f.ok()) return f.status();
+          comp.cascade.parts.push_back(std::move(*f));
+        }
+        comp.cascade.thresholds = Numbers(prun[c]);
+        // OpenCV numbers the root 0 and parts from 1.
+        for (double o : Numbers(order[c])) comp.cascade.order.push_back(static_cast<int>(std::lround(o)) - 1);
+      }
     }
     if (Status st = m.Check(); !st.ok()) return ParseError(path + ": " + st.message());
     return m;

@@ -7,12 +7,13 @@ namespace {
 // w(r, c, d) * plane d, row y + r, from column c. Cloned for AVX2 + FMA and
 // chosen when the program loads.
 __attribute__((target_clones("avx2,fma", "default")))
-void CorrelateRow(const PlanarFeatures& map, const FeatureMap& filter, int y, int ow,
+void CorrelateRow(const PlanarFeatures& map, const float* filter, int fw, int fh, int y, int ow,
                   float* __restrict o) {
-  for (int r = 0; r < filter.height; ++r) {
-    for (int c = 0; c < filter.width; ++c) {
-      const float* w = filter.cell(c, r);
-      for (int d = 0; d < kHogDims; ++d) {
+  const int dims = map.dims;
+  for (int r = 0; r < fh; ++r) {
+    for (int c = 0; c < fw; ++c) {
+      const float* w = filter + (static_cast<size_t>(r) * fw + c) * dims;
+      for (int d = 0; d < dims; ++d) {
         const float wd = w[d];
         if (wd == 0.f) continue;
         const float* __restrict in = map.row(d, y + r) + c;
@@ -40,17 +41,25 @@ PlanarFeatures ToPlanar(const FeatureMap& map) {
   return p;
 }
 
-void Correlate(const PlanarFeatures& map, const FeatureMap& filter, Grid* out) {
-  const int ow = map.width - filter.width + 1;
-  const int oh = map.height - filter.height + 1;
-  if (ow <= 0 || oh <= 0 || filter.empty()) {
+void Correlate(const PlanarFeatures& map, const float* filter, int fw, int fh, Grid* out) {
+  const int ow = map.width - fw + 1;
+  const int oh = map.height - fh + 1;
+  if (ow <= 0 || oh <= 0 || fw <= 0 || fh <= 0) {
     out->resize(0, 0);
     return;
   }
   out->setZero(oh, ow);
   for (int y = 0; y < oh; ++y) {
-    CorrelateRow(map, filter, y, ow, out->data() + static_cast<size_t>(y) * ow);
+    CorrelateRow(map, filter, fw, fh, y, ow, out->data() + static_cast<size_t>(y) * ow);
   }
+}
+
+void Correlate(const PlanarFeatures& map, const FeatureMap& filter, Grid* out) {
+  if (filter.empty() || map.dims != kHogDims) {
+    out->resize(0, 0);
+    return;
+  }
+  Correlate(map, filter.data.data(), filter.width, filter.height, out);
 }
 
 }  // namespace percept::recognition2d::internal

@@ -39,7 +39,19 @@ struct Detection {
   std::vector<PartPlacement> parts;  // in Component::parts order
 };
 
+enum class Inference {
+  kExact,    // every filter response over the pyramid, unbounded distance transforms
+  kCascade,  // the star cascade (needs PartModel::HasCascade(); else exact)
+  kAuto,     // the cascade when the model carries one, else exact
+};
+
 struct DetectOptions {
+  Inference inference = Inference::kAuto;
+  // Cascade only: a part moves at most this many cells from its anchor in x
+  // and in y (OpenCV's 4), and the model's pruning thresholds apply unless
+  // cascade_prune is false.
+  int cascade_window = 4;
+  bool cascade_prune = true;
   double threshold = 0.0;     // keep scores above this (use the model's by default)
   bool use_model_threshold = true;
   // A detection is suppressed when its overlap with a better one exceeds
@@ -52,10 +64,19 @@ struct DetectOptions {
   int threads = 1;            // 0 = all cores
 };
 
-// Every detection of the model's components in the image, best first. A part
+// Every detection of the model's components in the image, best first. With
+// the cascade (Felzenszwalb, Girshick & McAllester, CVPR 2010) a root placement
+// is scored with PCA filters part by part, dropped as soon as its score falls
+// below the model's pruning threshold for that stage, and the survivors'
+// PCA scores are replaced by full ones; parts move within a window of the
+// anchor. Without pruning and when every part's best placement lies in the
+// window, its scores equal exact inference's. With exact inference a part
 // is placed anywhere on its level's (padded) feature map; a root whose part
 // anchors fall off that map is not scored (only roots mostly outside the image
-// are affected: the pyramid is padded by the largest root filter).
+// are affected: the pyramid is padded by the largest root filter). The
+// pyramid's memory (and the cascade's buffers) are kept in a small
+// process-wide pool between calls, so repeated detections on images of one
+// size do not page in fresh memory; calls may run concurrently.
 std::vector<Detection> DetectParts(const PartModel& model, const Image& image,
                                    const DetectOptions& options);
 // The same on a pyramid built for the model (BuildPyramidFor).

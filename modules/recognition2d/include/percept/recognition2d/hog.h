@@ -87,6 +87,10 @@ struct FeaturePyramid {
 // interval..2*interval-1 hold at sbin, so the level `interval` below any root
 // level has twice its resolution. Levels stop when the image is smaller than
 // min_cells * sbin pixels. Padding cells are zero with the truncation feature 1.
+// Images are resized as OpenCV's dpm module does (so that its models score as
+// they were meant to): bilinearly from the input for the first octave, each
+// further octave by halving the image one octave above, sizes rounded half
+// to even.
 FeaturePyramid BuildPyramid(const Image& image, const PyramidOptions& options);
 
 // Adds `pad_x` / `pad_y` cells on every side (zero, truncation feature 1).

@@ -36,8 +36,35 @@ struct Part {
   std::array<double, 4> deformation{{0.1, 0.0, 0.1, 0.0}};  // ax, bx, ay, by; ax, ay > 0
 };
 
+// A filter over PCA-projected features: width x height cells of `dims`
+// values, ((y * width) + x) * dims + d.
+struct PcaFilter {
+  int width = 0;
+  int height = 0;
+  int dims = 0;
+  std::vector<float> data;
+  bool empty() const { return width <= 0 || height <= 0 || dims <= 0; }
+};
+
+// The star cascade of Felzenszwalb, Girshick & McAllester (CVPR 2010) for one
+// component (OpenCV's RootPCAFilters, PartPCAFilters, PrunThreshold and
+// PartOrder). Stage s = 1 .. 2 * parts + 1 adds one filter: order[s] is a part
+// index, or -1 for the root; stages 1 .. parts use the PCA filters, the later
+// ones swap PCA scores for full ones. A hypothesis is dropped before stage s
+// when its score is below thresholds[2 s - 1]; within stage s a part
+// placement whose deformation score is below thresholds[2 s] minus the score
+// so far is not evaluated. Empty when the model carries no cascade.
+struct ComponentCascade {
+  PcaFilter root;
+  std::vector<PcaFilter> parts;   // in Component::parts order
+  std::vector<double> thresholds;  // 2 * (2 * parts + 2) values
+  std::vector<int> order;          // 2 * parts + 2 entries; order[0] unused
+  bool empty() const { return root.empty(); }
+};
+
 struct Component {
   std::string name;
+  ComponentCascade cascade;  // optional
   FeatureMap root;
   std::vector<Part> parts;  // a parent comes before its children
   double bias = 0.0;
@@ -53,6 +80,14 @@ struct PartModel {
   int interval = 10;
   std::vector<Component> components;
   double threshold = 0.0;          // default detection threshold on the score
+  // Optional PCA projection of the HOG features for the cascade: kHogDims x
+  // pca_dims, row-major (row = HOG feature). pca_dims == 0: no cascade.
+  int pca_dims = 0;
+  std::vector<float> pca_coeff;
+
+  // The PCA projection is present, and every component has a consistent
+  // cascade over a star of parts (each part's parent is the root).
+  bool HasCascade() const;
 
   // Largest root filter (cells), which sets the pyramid padding.
   Eigen::Vector2i MaxRootSize() const;
@@ -64,14 +99,17 @@ struct PartModel {
 
 // Our model format: JSON ("format": "percept-part-model", "version": 1); a
 // filter is {"width", "height", "weights"} with the weights flat in FeatureMap
-// order (row, column, feature). Written atomically. Errors name the file and
+// order (row, column, feature). The cascade, when present: "pca_dims" and
+// "pca_coeff" (flat, row-major) on the model, and per component "cascade":
+// {"root": filter, "parts": [filter...], "thresholds", "order"}, the PCA
+// filters with "dims". Written atomically. Errors name the file and
 // the byte offset (syntax) or the JSON path (content).
 Status WritePartModel(const PartModel& model, const std::string& path);
 StatusOr<PartModel> ReadPartModel(const std::string& path);
 
 // OpenCV contrib's dpm cascade model (cv::dpm::DPMDetector's FileStorage XML,
-// e.g. inriaperson.xml). The PCA cascade filters and pruning thresholds are not
-// needed for exact inference and are not kept.
+// e.g. inriaperson.xml), with its PCA cascade (PCAcoeff, RootPCAFilters,
+// PartPCAFilters, PrunThreshold, PartOrder) when the file has it.
 StatusOr<PartModel> ReadOpenCvDpmModel(const std::string& path);
 
 // Reads any supported model: our JSON, or OpenCV's XML (by content).
