@@ -374,7 +374,7 @@ int main(int argc, char** argv) {
   detect->add_option("--model", detect_args.model,
                      "part model: percept JSON (train-parts) or OpenCV dpm XML (inriaperson.xml)")
       ->required();
-  detect->add_option("--images", detect_args.images, "folder of images (or one image)")->required();
+  detect->add_option("--images", detect_args.images, "folder of images")->required();
   detect->add_option("--out", detect_args.out, "write detections.json here")->required();
   detect->add_option("--visualize", detect_args.visualize,
                      "folder for PNGs with boxes, parts and springs drawn");
@@ -386,6 +386,29 @@ int main(int argc, char** argv) {
   detect->add_option("--workspace", detect_args.workspace,
                      "keep the run in this folder (default: a temporary folder, removed)");
   detect->add_option("--threads", threads, "worker threads; 0 = all cores")
+      ->check(CLI::NonNegativeNumber);
+
+  percept::app::LandmarksArgs landmarks_args;
+  auto* landmarks = app.add_subcommand(
+      "landmarks", "locate 68 facial landmarks per image with a trained landmark model");
+  landmarks->add_option("--model", landmarks_args.model, "model from `percept train-landmarks`")->required();
+  landmarks->add_option("--images", landmarks_args.images, "folder of images")->required();
+  landmarks->add_option("--out", landmarks_args.out, "folder for NAME.pts and summary.json")->required();
+  landmarks->add_flag("--visualize", landmarks_args.visualize, "also write NAME.png with the points drawn");
+  landmarks->add_option("--workspace", landmarks_args.workspace,
+                        "keep the run in this folder (default: a temporary folder, removed)");
+  landmarks->add_option("--threads", threads, "worker threads; 0 = all cores")
+      ->check(CLI::NonNegativeNumber);
+
+  percept::app::TrainLandmarksArgs train_lm_args;
+  auto* train_lm = app.add_subcommand(
+      "train-landmarks", "train a landmark model on NAME.jpg + NAME.pts pairs (68 lines x y)");
+  train_lm->add_option("--images", train_lm_args.images, "folder of annotated images")->required();
+  train_lm->add_option("--out", train_lm_args.out, "write the model here")->required();
+  train_lm->add_option("--config", train_lm_args.config,
+                       "YAML of training options (method: ccsm|psm|asm, tree: mst|star|chain, patch, "
+                       "final_iterations, salient_points, lambdas, validation_faces, face_cascade)");
+  train_lm->add_option("--threads", train_lm_args.threads, "worker threads; 0 = all cores")
       ->check(CLI::NonNegativeNumber);
 
   try {
@@ -416,6 +439,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (app.got_subcommand("ba")) return RunBa(ba_args);
+    if (app.got_subcommand("train-landmarks")) return percept::app::RunTrainLandmarks(train_lm_args);
     if (app.got_subcommand("stages")) {
       if (markdown) {
         std::cout << percept::pipeline::StagesMarkdown(registry);
@@ -457,18 +481,21 @@ int main(int argc, char** argv) {
     // align and segment: a generated pipeline, in --workspace or a temporary folder.
     const bool aligning = app.got_subcommand("align"), segmenting = app.got_subcommand("segment"),
                comparing = app.got_subcommand("compare"),
-               detecting = app.got_subcommand("detect-parts");
-    if (aligning || segmenting || comparing || detecting) {
+               detecting = app.got_subcommand("detect-parts"),
+               locating = app.got_subcommand("landmarks");
+    if (aligning || segmenting || comparing || detecting || locating) {
       const char* name = aligning     ? "align"
                          : segmenting ? "segment"
                          : comparing  ? "compare"
-                                      : "detect-parts";
+                         : detecting  ? "detect-parts"
+                                      : "landmarks";
       std::string error;
       const std::string yaml =
           aligning     ? percept::app::AlignConfigYaml(align_args, &error)
           : segmenting ? percept::app::SegmentConfigYaml(segment_args, &error)
           : comparing  ? percept::app::CompareConfigYaml(compare_args, &error)
-                       : percept::app::DetectPartsConfigYaml(detect_args, &error);
+          : detecting  ? percept::app::DetectPartsConfigYaml(detect_args, &error)
+                       : percept::app::LandmarksConfigYaml(landmarks_args, &error);
       if (!error.empty()) {
         std::cerr << "percept " << name << ": " << error << "\n";
         return kUsageError;
@@ -476,7 +503,8 @@ int main(int argc, char** argv) {
       std::string ws = aligning     ? align_args.workspace
                        : segmenting ? segment_args.workspace
                        : comparing  ? compare_args.workspace
-                                    : detect_args.workspace;
+                       : detecting  ? detect_args.workspace
+                                    : landmarks_args.workspace;
       if (ws.empty()) {
         std::string tmpl =
             (std::filesystem::temp_directory_path() / (std::string("percept-") + name + "-XXXXXX"))
@@ -547,6 +575,7 @@ int main(int argc, char** argv) {
     if (segmenting) return percept::app::FinishSegment(segment_args, report);
     if (comparing) return percept::app::FinishCompare(compare_args, report);
     if (detecting) return percept::app::FinishDetectParts(detect_args, report);
+    if (locating) return percept::app::FinishLandmarks(landmarks_args, report);
     return 0;
   } catch (const std::exception& e) {
     std::cerr << "percept: internal error: " << e.what() << "\n";

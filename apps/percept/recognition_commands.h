@@ -2,7 +2,10 @@
 // workspace (or --workspace), whose results are then copied where the user
 // asked:
 //   `percept detect-parts`: import_images -> detect_parts_2d; writes
-//                           detections.json (and the drawn PNGs).
+//                           detections.json (and the drawn PNGs);
+//   `percept landmarks`:    import_images -> landmarks_2d; writes NAME.pts per
+//                           image and summary.json (and the drawn PNGs).
+// `percept train-landmarks` trains directly (no pipeline).
 #pragma once
 
 #include <string>
@@ -24,5 +27,26 @@ struct DetectPartsArgs {
 
 std::string DetectPartsConfigYaml(const DetectPartsArgs& args, std::string* error);
 int FinishDetectParts(const DetectPartsArgs& args, const pipeline::RunReport& report);
+
+struct LandmarksArgs {
+  std::string model;
+  std::string images;
+  std::string out;          // folder
+  bool visualize = false;
+  std::string workspace;
+};
+
+std::string LandmarksConfigYaml(const LandmarksArgs& args, std::string* error);
+int FinishLandmarks(const LandmarksArgs& args, const pipeline::RunReport& report);
+
+struct TrainLandmarksArgs {
+  std::string images;       // NAME.jpg + NAME.pts pairs
+  std::string out;          // the model
+  std::string config;       // optional YAML of training options
+  int threads = 0;
+};
+
+// Returns the exit code.
+int RunTrainLandmarks(const TrainLandmarksArgs& args);
 
 }  // namespace percept::app

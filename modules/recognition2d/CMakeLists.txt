@@ -7,7 +7,7 @@ file(GLOB RECOGNITION2D_SOURCES CONFIGURE_DEPENDS src/*.cc)
 percept_module(recognition2d
   SOURCES ${RECOGNITION2D_SOURCES}
   PUBLIC_DEPS percept_core percept_geometry
-  PRIVATE_DEPS opencv_core opencv_imgproc opencv_imgcodecs nlohmann_json::nlohmann_json)
+  PRIVATE_DEPS opencv_core opencv_imgproc opencv_imgcodecs opencv_objdetect nlohmann_json::nlohmann_json)
 
 file(GLOB RECOGNITION2D_STAGE_SOURCES CONFIGURE_DEPENDS stages/*.cc)
 if(RECOGNITION2D_STAGE_SOURCES)

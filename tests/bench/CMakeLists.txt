@@ -18,3 +18,14 @@ target_link_libraries(global_registration_bench PRIVATE percept_cloud percept_co
 add_executable(parts2d_bench EXCLUDE_FROM_ALL parts2d_bench.cc)
 target_link_libraries(parts2d_bench PRIVATE percept_recognition2d percept_core
   opencv_core opencv_imgproc opencv_imgcodecs opencv_dpm)
+
+# landmarks.sh: percept's landmark locator (ccsm, psm, asm) against dlib's
+# 68-point shape predictor, and the evaluation + CED plot of both. dlib
+# (Debian libdlib-dev) is a benchmark-only dependency: without it the target
+# is absent and the script says so.
+find_package(dlib CONFIG QUIET)
+if(dlib_FOUND)
+  add_executable(landmarks_bench EXCLUDE_FROM_ALL landmarks_bench.cc)
+  target_link_libraries(landmarks_bench PRIVATE percept_recognition2d percept_core
+    opencv_core opencv_imgproc opencv_imgcodecs dlib::dlib)
+endif()

@@ -160,16 +160,6 @@ __attribute__((target_clones("avx2,fma", "default"))) float RootResponse(
                   filter.width, filter.height, x, y);
 }
 
-Box CellBox(const FeaturePyramid& pyramid, int level, int x, int y, int w,
-            int h) {
-  const size_t l = static_cast<size_t>(level);
-  Box b;
-  b.x1 = pyramid.ToImageX(l, x);
-  b.y1 = pyramid.ToImageY(l, y);
-  b.x2 = b.x1 + w * pyramid.levels[l].cell_pixels;
-  b.y2 = b.y1 + h * pyramid.levels[l].cell_pixels;
-  return b;
-}
 
 // The cascade for one component with its root at `level`.
 void CascadeLevel(const PartModel& model, int ci, const FeaturePyramid& pyramid,
@@ -289,14 +279,14 @@ void CascadeLevel(const PartModel& model, int ci, const FeaturePyramid& pyramid,
       det.component = ci;
       det.level = level;
       det.box =
-          CellBox(pyramid, level, rx, ry, comp.root.width, comp.root.height);
+          PyramidCellBox(pyramid, level, rx, ry, comp.root.width, comp.root.height);
       det.parts.resize(static_cast<size_t>(np));
       for (int i = 0; i < np; ++i) {
         const PartResult& r = placed[static_cast<size_t>(i)];
         const PartState& s = parts[static_cast<size_t>(i)];
         det.parts[static_cast<size_t>(i)].score = r.score;
         det.parts[static_cast<size_t>(i)].box =
-            CellBox(pyramid, s.level, r.x, r.y, s.fw, s.fh);
+            PyramidCellBox(pyramid, s.level, r.x, r.y, s.fw, s.fh);
       }
       out->push_back(std::move(det));
     }

@@ -99,15 +99,6 @@ bool ScoreComponent(const Component& comp, const FeaturePyramid& pyramid,
   return true;
 }
 
-Box CellBox(const FeaturePyramid& pyramid, int level, int x, int y, int w, int h) {
-  const size_t l = static_cast<size_t>(level);
-  Box b;
-  b.x1 = pyramid.ToImageX(l, x);
-  b.y1 = pyramid.ToImageY(l, y);
-  b.x2 = b.x1 + w * pyramid.levels[l].cell_pixels;
-  b.y2 = b.y1 + h * pyramid.levels[l].cell_pixels;
-  return b;
-}
 
 void ClipBox(Box* b, int width, int height) {
   b->x1 = std::clamp(b->x1, 0.0, static_cast<double>(width));
@@ -133,7 +124,7 @@ void BackTrack(const Component& comp, const ComponentLevel& cl, const FeaturePyr
     const Eigen::Vector2i q(msg.arg_x(a.y(), a.x()), msg.arg_y(a.y(), a.x()));
     placed[i] = q;
     det->parts[i].score = msg.value(a.y(), a.x());
-    det->parts[i].box = CellBox(pyramid, msg.level, q.x(), q.y(), p.filter.width, p.filter.height);
+    det->parts[i].box = PyramidCellBox(pyramid, msg.level, q.x(), q.y(), p.filter.width, p.filter.height);
   }
 }
 
@@ -141,6 +132,16 @@ std::vector<Detection> Finish(std::vector<Detection> all, const FeaturePyramid& 
                               const DetectOptions& options);
 
 }  // namespace
+
+Box PyramidCellBox(const FeaturePyramid& pyramid, int level, int x, int y, int w, int h) {
+  const size_t l = static_cast<size_t>(level);
+  Box b;
+  b.x1 = pyramid.ToImageX(l, x);
+  b.y1 = pyramid.ToImageY(l, y);
+  b.x2 = b.x1 + w * pyramid.levels[l].cell_pixels;
+  b.y2 = b.y1 + h * pyramid.levels[l].cell_pixels;
+  return b;
+}
 
 double IoU(const Box& a, const Box& b) {
   const double iw = std::min(a.x2, b.x2) - std::max(a.x1, b.x1);
@@ -249,7 +250,7 @@ std::vector<Detection> DetectParts(const PartModel& model, const FeaturePyramid&
         d.score = s;
         d.component = jobs[j].comp;
         d.level = level;
-        d.box = CellBox(pyramid, level, x, y, comp.root.width, comp.root.height);
+        d.box = PyramidCellBox(pyramid, level, x, y, comp.root.width, comp.root.height);
         BackTrack(comp, cl, pyramid, x, y, &d);
         found.push_back(std::move(d));
       }

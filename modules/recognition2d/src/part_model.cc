@@ -8,6 +8,7 @@
 #include <opencv2/core.hpp>
 
 #include "percept/core/atomic_file.h"
+#include "json_file.h"
 
 namespace percept::recognition2d {
 
@@ -376,15 +377,9 @@ StatusOr<PartModel> PartModelFromJson(const json& j, const std::string& path) {
 }  // namespace
 
 StatusOr<PartModel> ReadPartModel(const std::string& path) {
-  StatusOr<std::string> text = ReadFile(path);
-  if (!text.ok()) return text.status();
-  json j;
-  try {
-    j = json::parse(*text);
-  } catch (const json::parse_error& e) {
-    return ParseError(path + ": byte " + std::to_string(e.byte) +
-                      ": not valid JSON (truncated or corrupt model file?): " + e.what());
-  }
+  StatusOr<json> parsed = internal::ReadJsonFile(path);
+  if (!parsed.ok()) return parsed.status();
+  const json& j = *parsed;
   return PartModelFromJson(j, path);
 }
 

@@ -15,7 +15,7 @@
 #include "percept/recognition2d/detect.h"
 #include "percept/recognition2d/part_model.h"
 #include "percept/stages/images_artifact.h"
-#include "percept/stages/recognition2d.h"
+#include "recognition2d_stages_internal.h"
 
 namespace percept::stages {
 namespace {
@@ -55,9 +55,7 @@ Status WriteVisualization(const std::string& image_path, const std::string& out_
     cv::putText(im, label, pt(d.box.x1 + 2, d.box.y1 + 14 * thick), cv::FONT_HERSHEY_SIMPLEX,
                 0.45 * thick, cv::Scalar(0, 200, 0), thick);
   }
-  std::vector<uchar> png;
-  if (!cv::imencode(".png", im, png)) return IoError(out_path + ": cannot encode the PNG");
-  return WriteFileAtomic(out_path, std::string_view(reinterpret_cast<const char*>(png.data()), png.size()));
+  return WritePng(out_path, im);
 }
 
 Status Run(pipeline::StageContext& ctx) {
@@ -122,10 +120,8 @@ Status Run(pipeline::StageContext& ctx) {
     ji["detections"] = std::move(jd);
     images.push_back(std::move(ji));
     if (visualize) {
-      const std::string stem = std::filesystem::path(info.name).replace_extension("").string();
-      std::string flat = stem;
-      for (char& c : flat) if (c == '/') c = '_';
-      PERCEPT_RETURN_IF_ERROR(WriteVisualization(info.path, vis_dir + "/" + flat + ".png", model, dets));
+      PERCEPT_RETURN_IF_ERROR(
+          WriteVisualization(info.path, vis_dir + "/" + FlatStem(info.name) + ".png", model, dets));
     }
     progress.Add();
   }
@@ -149,6 +145,8 @@ Status Run(pipeline::StageContext& ctx) {
                list.images.size(), too_small);
   return Status::Ok();
 }
+
+}  // namespace
 
 pipeline::StageDef DetectParts2dStage() {
   pipeline::StageDef def;
@@ -178,10 +176,5 @@ pipeline::StageDef DetectParts2dStage() {
   return def;
 }
 
-}  // namespace
-
-Status RegisterRecognition2dStages(pipeline::StageRegistry& registry) {
-  return registry.Register(DetectParts2dStage());
-}
 
 }  // namespace percept::stages

@@ -21,6 +21,9 @@ struct Box {
   double height() const { return y2 - y1; }
   double area() const { return std::max(0.0, width()) * std::max(0.0, height()); }
 };
+// The image box of a w x h-cell filter placed with its top-left at cell
+// (x, y) of pyramid level `level` (FeaturePyramid::ToImageX's geometry).
+Box PyramidCellBox(const FeaturePyramid& pyramid, int level, int x, int y, int w, int h);
 // Intersection over union.
 double IoU(const Box& a, const Box& b);
 // Intersection over the area of `a` (voc-release's NMS overlap).

@@ -1,0 +1,122 @@
+// Deformable landmark localisation: a cascade of combined shape models
+// (c-CSM). Each level searches a subset of the points:
+//   - appearance: normalised correlation of x / y gradient patches (the mean
+//     training patch per point) over a window of radius r_i around the
+//     current estimate, in a canonical frame (the face warped by the current
+//     similarity); the k_i best local maxima are the point's candidates;
+//   - an MRF over a tree of the level's points (minimum spanning tree of the
+//     training offsets' spread, a star, or a chain) picks one candidate per
+//     point by dynamic programming: energy = -lambda * NCC + 1/2 Mahalanobis
+//     distance of each edge's offset (mean mu_ij, covariance Sigma_ij);
+//   - the global PCA shape model regularises: X = S(Xm + P P^T (S^-1 Y - Xm)).
+// Levels go from a few salient points (eye and mouth corners, nose tip) with
+// a wide search to all points with a narrow one. r_i, k_i, lambda, mu_ij and
+// Sigma_ij are learned per level from the training faces. The search starts
+// from a face detector (OpenCV's Haar cascade, from Debian's opencv-data).
+// With `method` psm the cascade is one MRF level without the shape model;
+// with asm, independent best matches projected onto the shape model.
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "percept/core/status.h"
+#include "percept/recognition2d/detect.h"
+#include "percept/recognition2d/image.h"
+#include "percept/recognition2d/shape.h"
+
+namespace percept::recognition2d {
+
+enum class LandmarkMethod { kCascade, kPsm, kAsm };
+const char* LandmarkMethodName(LandmarkMethod m);
+StatusOr<LandmarkMethod> ParseLandmarkMethod(const std::string& name);
+
+struct LandmarkLevel {
+  std::vector<int> points;  // model point indices searched at this level
+  double scale = 1.0;       // canvas pixels per canonical pixel (0.5: a coarse level)
+  int patch = 15;           // template side, canvas pixels (odd)
+  int iterations = 1;
+  bool use_mrf = true;
+  bool use_shape = true;
+  double lambda = 10.0;                 // NCC weight against the spring energy
+  std::vector<int> radius;              // r_i, canvas pixels
+  std::vector<int> candidates;          // k_i
+  // Per point: 2 * patch^2 weights (x-gradient patch then y), zero mean, unit
+  // norm: linear discriminants of true against displaced patches.
+  std::vector<std::vector<float>> templates;
+  // Tree in level-local indices, parents before children: edges (parent, child).
+  std::vector<std::array<int, 2>> edges;
+  std::vector<Eigen::Vector2d> offset_mean;      // per edge: child - parent
+  std::vector<Eigen::Matrix2d> offset_inv_cov;   // per edge
+};
+
+struct LandmarkModel {
+  LandmarkMethod method = LandmarkMethod::kCascade;
+  ShapeModel shape;
+  int canvas = 200;            // canonical frame side in pixels
+  double smoothing = 1.0;      // Gaussian sigma before the gradients
+  // Initial pose from a face box: mean-shape scale = box_scale * box width /
+  // mean-shape size; its centre = box centre + box_offset * box width.
+  double box_scale = 1.0;
+  Eigen::Vector2d box_offset = Eigen::Vector2d::Zero();
+  std::vector<LandmarkLevel> levels;
+  // Training facts reported with the model.
+  int trained_faces = 0;
+  int skipped_faces = 0;
+};
+
+struct TrainingFace {
+  std::string image_path;
+  Shape shape;  // image coordinates
+};
+
+struct LandmarkTrainOptions {
+  LandmarkMethod method = LandmarkMethod::kCascade;
+  std::vector<int> salient_points = {36, 39, 42, 45, 30, 48, 54};  // first cascade level
+  std::string tree = "mst";     // mst, star, chain
+  int patch = 15;
+  int final_iterations = 3;
+  std::vector<double> lambdas = {5, 10, 20, 40, 80, 160};  // tried on held-out faces
+  int validation_faces = 120;
+  std::string face_cascade;     // Haar XML; "" = opencv-data's frontalface_alt2
+  int threads = 0;
+};
+
+// Learns every level. Faces whose image cannot be read, or with points
+// outside the image, are skipped (counted in skipped_faces, with a warning).
+StatusOr<LandmarkModel> TrainLandmarks(const std::vector<TrainingFace>& faces,
+                                       const LandmarkTrainOptions& options);
+
+struct LandmarkResult {
+  Shape shape;               // image coordinates
+  bool face_found = false;   // false: started from the image centre
+  Box face;                  // the detector's box (or the assumed one)
+  double confidence = 0.0;   // mean NCC of the final points, in [-1, 1]
+};
+
+struct LocateOptions {
+  std::string face_cascade;  // "" = opencv-data's frontalface_alt2
+};
+
+// The landmarks of the most prominent (largest) face in the image.
+StatusOr<LandmarkResult> LocateLandmarks(const LandmarkModel& model, const Image& image,
+                                         const LocateOptions& options);
+// The same from a known face box (skips the detector).
+LandmarkResult LocateLandmarksInBox(const LandmarkModel& model, const Image& image,
+                                    const Box& face);
+
+// Faces found by OpenCV's Haar cascade, largest first.
+StatusOr<std::vector<Box>> DetectFaces(const Image& image, const std::string& cascade_path);
+// opencv-data's frontal face cascade, or "" when the package is missing.
+std::string DefaultFaceCascade();
+
+// Mean point error over the inter-ocular distance (outer eye corners 36, 45).
+double NormalisedMeanError(const Shape& predicted, const Shape& truth);
+
+Status WriteLandmarkModel(const LandmarkModel& model, const std::string& path);
+StatusOr<LandmarkModel> ReadLandmarkModel(const std::string& path);
+
+}  // namespace percept::recognition2d

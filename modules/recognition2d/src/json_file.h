@@ -1,0 +1,25 @@
+// Reading a model file as JSON, with the error every model reader gives for
+// a truncated or corrupt file (file and byte offset). Private to the module.
+#pragma once
+
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "percept/core/atomic_file.h"
+#include "percept/core/status.h"
+
+namespace percept::recognition2d::internal {
+
+inline StatusOr<nlohmann::json> ReadJsonFile(const std::string& path) {
+  StatusOr<std::string> text = ReadFile(path);
+  if (!text.ok()) return text.status();
+  try {
+    return nlohmann::json::parse(*text);
+  } catch (const nlohmann::json::parse_error& e) {
+    return ParseError(path + ": byte " + std::to_string(e.byte) +
+                      ": not valid JSON (truncated or corrupt model file?): " + e.what());
+  }
+}
+
+}  // namespace percept::recognition2d::internal

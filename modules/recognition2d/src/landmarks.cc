@@ -1,0 +1,821 @@
+#include "percept/recognition2d/landmarks.h"
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <limits>
+#include <mutex>
+#include <numeric>
+#include <random>
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/objdetect.hpp>
+#include <spdlog/spdlog.h>
+
+#include "opencv_image.h"
+#include "percept/core/parallel.h"
+
+namespace percept::recognition2d {
+
+const char* LandmarkMethodName(LandmarkMethod m) {
+  switch (m) {
+    case LandmarkMethod::kCascade: return "ccsm";
+    case LandmarkMethod::kPsm: return "psm";
+    case LandmarkMethod::kAsm: return "asm";
+  }
+  return "?";
+}
+
+StatusOr<LandmarkMethod> ParseLandmarkMethod(const std::string& name) {
+  if (name == "ccsm") return LandmarkMethod::kCascade;
+  if (name == "psm") return LandmarkMethod::kPsm;
+  if (name == "asm") return LandmarkMethod::kAsm;
+  return InvalidArgument("unknown landmark method '" + name + "', expected ccsm, psm or asm");
+}
+
+double NormalisedMeanError(const Shape& predicted, const Shape& truth) {
+  const double iod = (truth.row(36) - truth.row(45)).norm();
+  double sum = 0;
+  for (Eigen::Index i = 0; i < truth.rows(); ++i) sum += (predicted.row(i) - truth.row(i)).norm();
+  return sum / static_cast<double>(truth.rows()) / std::max(iod, 1e-9);
+}
+
+std::string DefaultFaceCascade() {
+  for (const char* p : {"/usr/share/opencv4/haarcascades/haarcascade_frontalface_alt2.xml",
+                        "/usr/share/opencv/haarcascades/haarcascade_frontalface_alt2.xml"}) {
+    std::error_code ec;
+    if (std::filesystem::is_regular_file(p, ec)) return p;
+  }
+  return "";
+}
+
+namespace {
+
+cv::Mat Grey8(const Image& image) {
+  cv::Mat f = internal::AsMat(image);
+  cv::Mat grey;
+  if (image.channels == 3) {
+    cv::cvtColor(f, grey, cv::COLOR_BGR2GRAY);
+  } else {
+    grey = f;
+  }
+  cv::Mat g8;
+  grey.convertTo(g8, CV_8U);
+  return g8;
+}
+
+// One cascade per thread: CascadeClassifier is not safe to share.
+StatusOr<std::vector<Box>> DetectFacesGrey(const cv::Mat& grey, const std::string& path) {
+  thread_local std::string loaded;
+  thread_local cv::CascadeClassifier cascade;
+  if (loaded != path) {
+    bool ok = false;
+    try {
+      ok = cascade.load(path);
+    } catch (const cv::Exception& e) {
+      return ParseError(path + ": not a readable OpenCV cascade: " + e.err);
+    }
+    if (!ok) return NotFound(path + ": cannot load the face cascade (install opencv-data?)");
+    loaded = path;
+  }
+  cv::Mat eq;
+  cv::equalizeHist(grey, eq);
+  std::vector<cv::Rect> rects;
+  const int min_side = std::max(24, std::min(grey.cols, grey.rows) / 8);
+  cascade.detectMultiScale(eq, rects, 1.1, 3, 0, cv::Size(min_side, min_side));
+  std::vector<Box> boxes;
+  for (const cv::Rect& r : rects) boxes.push_back({double(r.x), double(r.y), double(r.x + r.width), double(r.y + r.height)});
+  std::sort(boxes.begin(), boxes.end(), [](const Box& a, const Box& b) { return a.area() > b.area(); });
+  return boxes;
+}
+
+// The face image in the canonical frame: grey, smoothed, as x and y
+// gradients. `pose` maps canonical to image coordinates.
+struct Canvas {
+  cv::Mat gx, gy;  // CV_32F, canvas x canvas
+  // Integral images (CV_64F, one larger) of gx + gy and of gx^2 + gy^2: the
+  // patch means and energies of the normalised correlation.
+  cv::Mat sum, sqsum;
+};
+
+Canvas MakeCanvas(const cv::Mat& grey, const Similarity& pose, int size, double sigma) {
+  const cv::Matx23d m(pose.a, -pose.b, pose.tx, pose.b, pose.a, pose.ty);
+  cv::Mat warped;
+  cv::warpAffine(grey, warped, m, cv::Size(size, size), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                 cv::BORDER_REPLICATE);
+  cv::Mat f;
+  warped.convertTo(f, CV_32F);
+  if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), sigma);
+  Canvas c;
+  cv::Sobel(f, c.gx, CV_32F, 1, 0, 1);
+  cv::Sobel(f, c.gy, CV_32F, 0, 1, 1);
+  cv::Mat sx, sqx, sy, sqy;
+  cv::integral(c.gx, sx, sqx, CV_64F, CV_64F);
+  cv::integral(c.gy, sy, sqy, CV_64F, CV_64F);
+  c.sum = sx + sy;
+  c.sqsum = sqx + sqy;
+  return c;
+}
+
+// Sum over the side x side box with top-left (x, y) of an integral image.
+inline double BoxSum(const cv::Mat& integral, int x, int y, int side) {
+  return integral.at<double>(y + side, x + side) - integral.at<double>(y, x + side) -
+         integral.at<double>(y + side, x) + integral.at<double>(y, x);
+}
+
+// The zero-mean, unit-norm gradient patch centred at (u, v); false when it
+// leaves the canvas or is flat.
+bool Patch(const Canvas& c, int u, int v, int side, float* out) {
+  const int h = side / 2;
+  if (u - h < 0 || v - h < 0 || u + h >= c.gx.cols || v + h >= c.gx.rows) return false;
+  const int n = side * side;
+  float* px = out;
+  float* py = out + n;
+  double sum = 0;
+  for (int y = 0; y < side; ++y) {
+    const float* gx = c.gx.ptr<float>(v - h + y) + (u - h);
+    const float* gy = c.gy.ptr<float>(v - h + y) + (u - h);
+    for (int x = 0; x < side; ++x) {
+      px[y * side + x] = gx[x];
+      py[y * side + x] = gy[x];
+      sum += gx[x] + gy[x];
+    }
+  }
+  const float mean = static_cast<float>(sum / (2 * n));
+  double sq = 0;
+  for (int i = 0; i < 2 * n; ++i) {
+    out[i] -= mean;
+    sq += static_cast<double>(out[i]) * out[i];
+  }
+  if (sq <= 1e-12) return false;
+  const float inv = static_cast<float>(1.0 / std::sqrt(sq));
+  for (int i = 0; i < 2 * n; ++i) out[i] *= inv;
+  return true;
+}
+
+struct Candidate {
+  Eigen::Vector2d pos;  // canonical, sub-pixel
+  double ncc = -1;
+};
+
+// NCC of the template over the window of radius r around (cu, cv); the k
+// best local maxima (sub-pixel by a parabola through the neighbours).
+std::vector<Candidate> Search(const Canvas& c, const std::vector<float>& tmpl, int side, int cu,
+                              int cv, int r, int k) {
+  const int w = 2 * r + 1;
+  const int h = side / 2;
+  const int n = side * side;
+  std::vector<float> resp(static_cast<size_t>(w) * w, -2.f);
+  // The window's patches, clipped to the canvas: the correlations of both
+  // gradient channels with the zero-mean template, over the patch energy
+  // about its mean (Pearson correlation of the 2 side^2 samples).
+  const int x0 = std::max(0, cu - r - h), y0 = std::max(0, cv - r - h);
+  const int x1 = std::min(c.gx.cols, cu + r + h + 1), y1 = std::min(c.gx.rows, cv + r + h + 1);
+  if (x1 - x0 >= side && y1 - y0 >= side) {
+    const cv::Rect roi(x0, y0, x1 - x0, y1 - y0);
+    const cv::Mat tx(side, side, CV_32F, const_cast<float*>(tmpl.data()));
+    const cv::Mat ty(side, side, CV_32F, const_cast<float*>(tmpl.data()) + n);
+    cv::Mat cx, cy;
+    cv::matchTemplate(c.gx(roi), tx, cx, cv::TM_CCORR);
+    cv::matchTemplate(c.gy(roi), ty, cy, cv::TM_CCORR);
+    for (int yy = 0; yy < cx.rows; ++yy) {
+      for (int xx = 0; xx < cx.cols; ++xx) {
+        // Patch centre (x0 + xx + h, y0 + yy + h) in the window's frame.
+        const int dx = x0 + xx + h - cu, dy = y0 + yy + h - cv;
+        if (dx < -r || dx > r || dy < -r || dy > r) continue;
+        const double s1 = BoxSum(c.sum, x0 + xx, y0 + yy, side);
+        const double s2 = BoxSum(c.sqsum, x0 + xx, y0 + yy, side);
+        const double energy = s2 - s1 * s1 / (2.0 * n);
+        if (energy <= 1e-9) continue;
+        resp[static_cast<size_t>((dy + r) * w + (dx + r))] =
+            static_cast<float>((cx.at<float>(yy, xx) + cy.at<float>(yy, xx)) / std::sqrt(energy));
+      }
+    }
+  }
+  auto at = [&](int x, int y) {
+    if (x < 0 || y < 0 || x >= w || y >= w) return -2.f;
+    return resp[static_cast<size_t>(y * w + x)];
+  };
+  std::vector<Candidate> maxima;
+  for (int y = 0; y < w; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const float v = at(x, y);
+      if (v <= -2.f) continue;
+      bool is_max = true;
+      for (int j = -1; j <= 1 && is_max; ++j)
+        for (int i = -1; i <= 1; ++i)
+          if ((i || j) && at(x + i, y + j) > v) {
+            is_max = false;
+            break;
+          }
+      if (!is_max) continue;
+      double sx = 0, sy = 0;
+      const float l = at(x - 1, y), rr = at(x + 1, y), u = at(x, y - 1), d = at(x, y + 1);
+      if (l > -2.f && rr > -2.f) {
+        const double den = l - 2.0 * v + rr;
+        if (den < 0) sx = std::clamp(0.5 * (l - rr) / den, -0.5, 0.5);
+      }
+      if (u > -2.f && d > -2.f) {
+        const double den = u - 2.0 * v + d;
+        if (den < 0) sy = std::clamp(0.5 * (u - d) / den, -0.5, 0.5);
+      }
+      maxima.push_back({Eigen::Vector2d(cu + x - r + sx, cv + y - r + sy), v});
+    }
+  }
+  std::sort(maxima.begin(), maxima.end(), [](const Candidate& a, const Candidate& b) { return a.ncc > b.ncc; });
+  if (static_cast<int>(maxima.size()) > k) maxima.resize(static_cast<size_t>(k));
+  if (maxima.empty()) maxima.push_back({Eigen::Vector2d(cu, cv), 0.0});  // flat or off-canvas: stay
+  return maxima;
+}
+
+// Tree MRF by dynamic programming: one candidate per node.
+std::vector<int> SolveTree(const LandmarkLevel& level, const std::vector<std::vector<Candidate>>& cand) {
+  const size_t n = cand.size();
+  std::vector<std::vector<double>> cost(n);
+  for (size_t i = 0; i < n; ++i) {
+    cost[i].resize(cand[i].size());
+    for (size_t c = 0; c < cand[i].size(); ++c) cost[i][c] = -level.lambda * cand[i][c].ncc;
+  }
+  // Children before parents: edges are listed parents first, so walk back.
+  std::vector<std::vector<int>> best_child(level.edges.size());
+  for (size_t e = level.edges.size(); e-- > 0;) {
+    const int p = level.edges[e][0], ch = level.edges[e][1];
+    const auto& cp = cand[static_cast<size_t>(p)];
+    const auto& cc = cand[static_cast<size_t>(ch)];
+    best_child[e].resize(cp.size());
+    for (size_t a = 0; a < cp.size(); ++a) {
+      double best = std::numeric_limits<double>::infinity();
+      int arg = 0;
+      for (size_t b = 0; b < cc.size(); ++b) {
+        const Eigen::Vector2d d = (cc[b].pos - cp[a].pos) / level.scale - level.offset_mean[e];
+        const double v = cost[static_cast<size_t>(ch)][b] + 0.5 * d.dot(level.offset_inv_cov[e] * d);
+        if (v < best) {
+          best = v;
+          arg = static_cast<int>(b);
+        }
+      }
+      cost[static_cast<size_t>(p)][a] += best;
+      best_child[e][a] = arg;
+    }
+  }
+  std::vector<int> pick(n, 0);
+  const int root = level.edges.empty() ? 0 : level.edges[0][0];
+  pick[static_cast<size_t>(root)] = static_cast<int>(
+      std::min_element(cost[static_cast<size_t>(root)].begin(), cost[static_cast<size_t>(root)].end()) -
+      cost[static_cast<size_t>(root)].begin());
+  for (size_t e = 0; e < level.edges.size(); ++e) {
+    const int p = level.edges[e][0], ch = level.edges[e][1];
+    pick[static_cast<size_t>(ch)] = best_child[e][static_cast<size_t>(pick[static_cast<size_t>(p)])];
+  }
+  return pick;
+}
+
+// The canvas of a level at `scale` canvas pixels per canonical pixel: canvas
+// point q is canonical q / scale.
+Similarity LevelPose(const Similarity& canonical_to_image, double scale) {
+  Similarity s = canonical_to_image;
+  s.a /= scale;
+  s.b /= scale;
+  return s;
+}
+
+int LevelCanvas(const LandmarkModel& model, const LandmarkLevel& level) {
+  return static_cast<int>(std::lround(model.canvas * level.scale));
+}
+
+// One search of one level from `shape` (image coordinates).
+Shape SearchLevel(const LandmarkModel& model, const LandmarkLevel& level, const cv::Mat& grey,
+                  const Shape& shape, int iteration, double* confidence) {
+  // Canvas pixels: canonical ones times the level's scale.
+  const Similarity pose = LevelPose(AlignSimilarity(model.shape.mean, shape), level.scale);
+  const Similarity inv = pose.Inverse();
+  const Canvas canvas = MakeCanvas(grey, pose, LevelCanvas(model, level), model.smoothing);
+  const size_t n = level.points.size();
+  std::vector<std::vector<Candidate>> cand(n);
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d x = inv.Apply(Eigen::Vector2d(shape.row(level.points[i]).transpose()));
+    const int r = std::max(2, level.radius[i] / (iteration + 1));
+    const int k = level.use_mrf ? level.candidates[i] : 1;
+    cand[i] = Search(canvas, level.templates[i], level.patch, static_cast<int>(std::lround(x.x())),
+                     static_cast<int>(std::lround(x.y())), r, k);
+  }
+  std::vector<int> pick(n, 0);
+  if (level.use_mrf) pick = SolveTree(level, cand);
+  Shape observed = shape;
+  double sum = 0;
+  // The shape fit trusts a point by its match: weight max(NCC, 0.05)^2.
+  std::vector<double> weights(n);
+  for (size_t i = 0; i < n; ++i) {
+    const Candidate& c = cand[i][static_cast<size_t>(pick[i])];
+    observed.row(level.points[i]) = pose.Apply(c.pos).transpose();
+    sum += c.ncc;
+    weights[i] = std::pow(std::max(c.ncc, 0.05), 2.0);
+  }
+  if (confidence) *confidence = n ? sum / static_cast<double>(n) : 0.0;
+  if (!level.use_shape) return observed;
+  return FitShape(model.shape, observed, level.points, weights).shape;
+}
+
+// The mean shape placed in a face box by the model's learned rule.
+Shape ShapeFromBox(const LandmarkModel& model, const Box& box) {
+  const Shape& mean = model.shape.mean;
+  const Eigen::RowVector2d lo = mean.colwise().minCoeff(), hi = mean.colwise().maxCoeff();
+  const double size = std::max(hi.x() - lo.x(), hi.y() - lo.y());
+  const Eigen::RowVector2d c = mean.colwise().mean();
+  const double bw = box.width();
+  const double s = model.box_scale * bw / size;
+  Shape out = (mean.rowwise() - c) * s;
+  const Eigen::RowVector2d centre(0.5 * (box.x1 + box.x2) + model.box_offset.x() * bw,
+                                  0.5 * (box.y1 + box.y2) + model.box_offset.y() * bw);
+  out.rowwise() += centre;
+  return out;
+}
+
+// Runs every level from an initial shape.
+Shape RunCascade(const LandmarkModel& model, const cv::Mat& grey, Shape shape, double* confidence,
+                 size_t levels = std::numeric_limits<size_t>::max()) {
+  double conf = 0;
+  for (size_t l = 0; l < model.levels.size() && l < levels; ++l) {
+    const LandmarkLevel& level = model.levels[l];
+    for (int it = 0; it < level.iterations; ++it) shape = SearchLevel(model, level, grey, shape, it, &conf);
+  }
+  if (confidence) *confidence = conf;
+  return shape;
+}
+
+// The box a face found in a training image should have: the detection that
+// overlaps the true shape's box most, or none.
+bool MatchDetection(const std::vector<Box>& boxes, const Shape& truth, Box* out) {
+  const Eigen::RowVector2d lo = truth.colwise().minCoeff(), hi = truth.colwise().maxCoeff();
+  const Box tb{lo.x(), lo.y(), hi.x(), hi.y()};
+  double best = 0.3;
+  bool found = false;
+  for (const Box& b : boxes) {
+    const double o = IoU(b, tb);
+    if (o > best) {
+      best = o;
+      *out = b;
+      found = true;
+    }
+  }
+  return found;
+}
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5))];
+}
+
+// Tree over the level's points: edges chosen by Prim's algorithm on the
+// log-determinant of the offsets' covariance (the most rigid pairs), a star
+// from the first point, or a chain in order; parents before children.
+void BuildTree(LandmarkLevel* level, const std::vector<Shape>& aligned, const std::string& kind) {
+  const int n = static_cast<int>(level->points.size());
+  auto stats = [&](int i, int j, Eigen::Vector2d* mean, Eigen::Matrix2d* cov) {
+    Eigen::Vector2d m(0, 0);
+    for (const Shape& s : aligned) m += (s.row(level->points[j]) - s.row(level->points[i])).transpose();
+    m /= static_cast<double>(aligned.size());
+    Eigen::Matrix2d c = Eigen::Matrix2d::Zero();
+    for (const Shape& s : aligned) {
+      const Eigen::Vector2d d = (s.row(level->points[j]) - s.row(level->points[i])).transpose() - m;
+      c += d * d.transpose();
+    }
+    c /= static_cast<double>(aligned.size());
+    // Quantisation of the search grid (half a canvas pixel).
+    c += Eigen::Matrix2d::Identity() * (0.25 / (level->scale * level->scale));
+    *mean = m;
+    *cov = c;
+  };
+  std::vector<std::array<int, 2>> edges;
+  if (kind == "star") {
+    for (int j = 1; j < n; ++j) edges.push_back({0, j});
+  } else if (kind == "chain") {
+    for (int j = 1; j < n; ++j) edges.push_back({j - 1, j});
+  } else {
+    std::vector<bool> in(static_cast<size_t>(n), false);
+    in[0] = true;
+    for (int added = 1; added < n; ++added) {
+      double best = std::numeric_limits<double>::infinity();
+      std::array<int, 2> e{0, 0};
+      for (int i = 0; i < n; ++i) {
+        if (!in[static_cast<size_t>(i)]) continue;
+        for (int j = 0; j < n; ++j) {
+          if (in[static_cast<size_t>(j)]) continue;
+          Eigen::Vector2d m;
+          Eigen::Matrix2d c;
+          stats(i, j, &m, &c);
+          const double w = std::log(c.determinant());
+          if (w < best) {
+            best = w;
+            e = {i, j};
+          }
+        }
+      }
+      in[static_cast<size_t>(e[1])] = true;
+      edges.push_back(e);
+    }
+  }
+  level->edges = edges;
+  level->offset_mean.clear();
+  level->offset_inv_cov.clear();
+  for (const auto& e : edges) {
+    Eigen::Vector2d m;
+    Eigen::Matrix2d c;
+    stats(e[0], e[1], &m, &c);
+    level->offset_mean.push_back(m);
+    level->offset_inv_cov.push_back(c.inverse());
+  }
+}
+
+struct LoadedFace {
+  cv::Mat grey;
+  Shape truth;
+  Box init_box;
+  bool detected = false;
+};
+
+// Discriminative templates for normalised correlation, per level point: on
+// canvases warped by each face's true pose, the patch at the true point
+// (positive) against patches 3 to 10 canvas pixels away (negatives); the
+// template is Sigma^-1 (mean positive - mean negative) with Sigma the pooled
+// covariance of the negatives (linear discriminant analysis), then made zero
+// mean and unit norm.
+StatusOr<std::vector<std::vector<float>>> LearnTemplates(const LandmarkModel& model,
+                                                         const LandmarkLevel& level,
+                                                         const std::vector<LoadedFace>& train,
+                                                         int threads) {
+  const size_t n = level.points.size();
+  const int side = level.patch;
+  const Eigen::Index dim = 2 * side * side;
+  constexpr int kNegatives = 6;
+  std::vector<Eigen::VectorXd> pos(n, Eigen::VectorXd::Zero(dim)), neg(n, Eigen::VectorXd::Zero(dim));
+  std::vector<int> npos(n, 0), nneg(n, 0);
+  Eigen::MatrixXd cov = Eigen::MatrixXd::Zero(dim, dim);
+  Eigen::VectorXd neg_sum = Eigen::VectorXd::Zero(dim);
+  long neg_total = 0;
+  std::mutex mu;
+  Status st = ParallelFor(train.size(), threads, [&](size_t t, int) {
+    const LoadedFace& f = train[t];
+    const Similarity pose = LevelPose(AlignSimilarity(model.shape.mean, f.truth), level.scale);
+    const Canvas c = MakeCanvas(f.grey, pose, LevelCanvas(model, level), model.smoothing);
+    const Shape x = pose.Inverse().Apply(f.truth);
+    std::mt19937 rng(static_cast<unsigned>(t) * 7919u + 17u);
+    std::uniform_real_distribution<double> ang(0, 2 * M_PI), rad(3.0, 10.0);
+    std::vector<float> patch(static_cast<size_t>(dim));
+    std::vector<Eigen::VectorXd> mp(n), mn;
+    std::vector<int> mn_point;
+    for (size_t i = 0; i < n; ++i) {
+      const int p = level.points[i];
+      const int u = static_cast<int>(std::lround(x(p, 0))), v = static_cast<int>(std::lround(x(p, 1)));
+      if (Patch(c, u, v, side, patch.data()))
+        mp[i] = Eigen::Map<Eigen::VectorXf>(patch.data(), dim).cast<double>();
+      for (int k = 0; k < kNegatives; ++k) {
+        const double a = ang(rng), r = rad(rng);
+        const int du = static_cast<int>(std::lround(r * std::cos(a))), dv = static_cast<int>(std::lround(r * std::sin(a)));
+        if (Patch(c, u + du, v + dv, side, patch.data())) {
+          mn.push_back(Eigen::Map<Eigen::VectorXf>(patch.data(), dim).cast<double>());
+          mn_point.push_back(static_cast<int>(i));
+        }
+      }
+    }
+    Eigen::MatrixXd local_cov = Eigen::MatrixXd::Zero(dim, dim);
+    Eigen::VectorXd local_sum = Eigen::VectorXd::Zero(dim);
+    for (const Eigen::VectorXd& v : mn) {
+      local_cov.selfadjointView<Eigen::Lower>().rankUpdate(v);
+      local_sum += v;
+    }
+    std::lock_guard<std::mutex> lock(mu);
+    for (size_t i = 0; i < n; ++i) {
+      if (mp[i].size() == 0) continue;
+      pos[i] += mp[i];
+      ++npos[i];
+    }
+    for (size_t k = 0; k < mn.size(); ++k) {
+      neg[static_cast<size_t>(mn_point[k])] += mn[k];
+      ++nneg[static_cast<size_t>(mn_point[k])];
+    }
+    cov += local_cov;
+    neg_sum += local_sum;
+    neg_total += static_cast<long>(mn.size());
+    return Status::Ok();
+  });
+  if (!st.ok()) return st;
+  if (neg_total < 2) return FailedPrecondition("too few training patches for the landmark templates");
+  cov = cov.selfadjointView<Eigen::Lower>();
+  const Eigen::VectorXd mean = neg_sum / static_cast<double>(neg_total);
+  cov = cov / static_cast<double>(neg_total) - mean * mean.transpose();
+  // Ridge: a share of the average variance keeps the solve well posed.
+  const double ridge = 0.1 * cov.trace() / static_cast<double>(dim);
+  cov.diagonal().array() += ridge;
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(cov);
+  std::vector<std::vector<float>> out(n);
+  for (size_t i = 0; i < n; ++i) {
+    Eigen::VectorXd d = Eigen::VectorXd::Zero(dim);
+    if (npos[i] > 0 && nneg[i] > 0) d = pos[i] / npos[i] - neg[i] / nneg[i];
+    Eigen::VectorXd w = ldlt.solve(d);
+    w.array() -= w.mean();
+    const double norm = w.norm();
+    if (norm > 0) w /= norm;
+    out[i].resize(static_cast<size_t>(dim));
+    for (Eigen::Index k = 0; k < dim; ++k) out[i][static_cast<size_t>(k)] = static_cast<float>(w(k));
+  }
+  return out;
+}
+
+}  // namespace
+
+StatusOr<std::vector<Box>> DetectFaces(const Image& image, const std::string& cascade_path) {
+  return DetectFacesGrey(Grey8(image), cascade_path.empty() ? DefaultFaceCascade() : cascade_path);
+}
+
+LandmarkResult LocateLandmarksInBox(const LandmarkModel& model, const Image& image, const Box& face) {
+  LandmarkResult r;
+  r.face = face;
+  r.face_found = true;
+  const cv::Mat grey = Grey8(image);
+  r.shape = RunCascade(model, grey, ShapeFromBox(model, face), &r.confidence);
+  return r;
+}
+
+StatusOr<LandmarkResult> LocateLandmarks(const LandmarkModel& model, const Image& image,
+                                         const LocateOptions& options) {
+  const std::string cascade = options.face_cascade.empty() ? DefaultFaceCascade() : options.face_cascade;
+  if (cascade.empty())
+    return NotFound("no face cascade: install Debian's opencv-data or give one explicitly");
+  const cv::Mat grey = Grey8(image);
+  StatusOr<std::vector<Box>> faces = DetectFacesGrey(grey, cascade);
+  if (!faces.ok()) return faces.status();
+  LandmarkResult r;
+  if (!faces->empty()) {
+    r.face = faces->front();
+    r.face_found = true;
+  } else {
+    // No face found: assume the landmarks' bounding box is centred in the
+    // image and spans 1/1.4 of its shorter side (the crop protocol of the
+    // 300-W style benchmarks); flagged by face_found = false.
+    const double side = std::min(image.width, image.height) / 1.4;
+    const double cx = 0.5 * image.width, cy = 0.5 * image.height;
+    r.face = {cx - 0.5 * side, cy - 0.5 * side, cx + 0.5 * side, cy + 0.5 * side};
+    r.face_found = false;
+    const Shape& mean = model.shape.mean;
+    const Eigen::RowVector2d lo = mean.colwise().minCoeff(), hi = mean.colwise().maxCoeff();
+    const double size = std::max(hi.x() - lo.x(), hi.y() - lo.y());
+    Shape start = (mean.rowwise() - 0.5 * (lo + hi)) * (side / size);
+    start.rowwise() += Eigen::RowVector2d(cx, cy);
+    r.shape = RunCascade(model, grey, start, &r.confidence);
+    return r;
+  }
+  r.shape = RunCascade(model, grey, ShapeFromBox(model, r.face), &r.confidence);
+  return r;
+}
+
+StatusOr<LandmarkModel> TrainLandmarks(const std::vector<TrainingFace>& faces,
+                                       const LandmarkTrainOptions& options) {
+  const std::string cascade = options.face_cascade.empty() ? DefaultFaceCascade() : options.face_cascade;
+  if (cascade.empty())
+    return NotFound("no face cascade: install Debian's opencv-data or give one explicitly");
+  const int threads = ResolveThreads(options.threads, faces.size());
+  // Load every face, detect it, skip bad ones.
+  std::vector<LoadedFace> loaded(faces.size());
+  std::vector<std::string> skip_reason(faces.size());
+  Status st = ParallelFor(faces.size(), threads, [&](size_t i, int) {
+    StatusOr<Image> im = ReadImage(faces[i].image_path);
+    if (!im.ok()) {
+      skip_reason[i] = im.status().message();
+      return Status::Ok();
+    }
+    const Shape& s = faces[i].shape;
+    for (Eigen::Index k = 0; k < s.rows(); ++k) {
+      if (!(s(k, 0) >= -0.5 && s(k, 1) >= -0.5 && s(k, 0) <= im->width - 0.5 && s(k, 1) <= im->height - 0.5)) {
+        skip_reason[i] = faces[i].image_path + ": landmark " + std::to_string(k) + " lies outside the image";
+        return Status::Ok();
+      }
+    }
+    loaded[i].grey = Grey8(*im);
+    loaded[i].truth = s;
+    StatusOr<std::vector<Box>> boxes = DetectFacesGrey(loaded[i].grey, cascade);
+    if (!boxes.ok()) return boxes.status();
+    loaded[i].detected = MatchDetection(*boxes, s, &loaded[i].init_box);
+    return Status::Ok();
+  });
+  if (!st.ok()) return st;
+  std::vector<LoadedFace> train;
+  int skipped = 0;
+  for (size_t i = 0; i < faces.size(); ++i) {
+    if (!skip_reason[i].empty()) {
+      ++skipped;
+      spdlog::warn("train-landmarks: skipped {}", skip_reason[i]);
+      continue;
+    }
+    train.push_back(std::move(loaded[i]));
+  }
+  if (train.size() < 20) return InvalidArgument("too few usable training faces (" + std::to_string(train.size()) + "), need at least 20");
+
+  LandmarkModel model;
+  model.method = options.method;
+  model.trained_faces = static_cast<int>(train.size());
+  model.skipped_faces = skipped;
+  ShapeModelOptions so;
+  so.size = 140.0;
+  model.canvas = 220;
+  so.centre = Eigen::Vector2d(110.0, 110.0);
+  std::vector<Shape> shapes;
+  for (const LoadedFace& f : train) shapes.push_back(f.truth);
+  StatusOr<ShapeModel> sm = BuildShapeModel(shapes, so);
+  if (!sm.ok()) return sm.status();
+  model.shape = std::move(*sm);
+  const int npts = model.shape.size();
+
+  // Box -> shape rule from the faces the detector found.
+  {
+    std::vector<double> scales, ox, oy;
+    const Shape& mean = model.shape.mean;
+    const Eigen::RowVector2d lo = mean.colwise().minCoeff(), hi = mean.colwise().maxCoeff();
+    const double size = std::max(hi.x() - lo.x(), hi.y() - lo.y());
+    const Eigen::RowVector2d mc = mean.colwise().mean();
+    for (const LoadedFace& f : train) {
+      if (!f.detected) continue;
+      const Similarity s = AlignSimilarity(mean, f.truth);
+      const double bw = f.init_box.width();
+      scales.push_back(s.scale() * size / bw);
+      const Eigen::Vector2d c = s.Apply(Eigen::Vector2d(mc.transpose()));
+      ox.push_back((c.x() - 0.5 * (f.init_box.x1 + f.init_box.x2)) / bw);
+      oy.push_back((c.y() - 0.5 * (f.init_box.y1 + f.init_box.y2)) / bw);
+    }
+    if (scales.size() < 10) return FailedPrecondition("the face detector found fewer than 10 training faces");
+    model.box_scale = Median(scales);
+    model.box_offset = Eigen::Vector2d(Median(ox), Median(oy));
+    spdlog::info("train-landmarks: detector found {} of {} faces; box scale {:.3f}, offset ({:.3f}, {:.3f})",
+                 scales.size(), train.size(), model.box_scale, ox.empty() ? 0.0 : model.box_offset.x(),
+                 model.box_offset.y());
+  }
+  // Faces without a detection start from their own box by the learned rule
+  // inverted (as a detector would have found them).
+  for (LoadedFace& f : train) {
+    if (f.detected) continue;
+    const Eigen::RowVector2d lo = f.truth.colwise().minCoeff(), hi = f.truth.colwise().maxCoeff();
+    const double side = std::max(hi.x() - lo.x(), hi.y() - lo.y()) / model.box_scale;
+    const Eigen::RowVector2d c = f.truth.colwise().mean();
+    const double cx = c.x() - model.box_offset.x() * side, cy = c.y() - model.box_offset.y() * side;
+    f.init_box = {cx - side / 2, cy - side / 2, cx + side / 2, cy + side / 2};
+  }
+
+  // Aligned training shapes (canonical frame) for the springs.
+  std::vector<Shape> aligned;
+  for (const LoadedFace& f : train) aligned.push_back(AlignSimilarity(f.truth, model.shape.mean).Apply(f.truth));
+
+  // The levels.
+  std::vector<int> all(static_cast<size_t>(npts));
+  std::iota(all.begin(), all.end(), 0);
+  if (options.method == LandmarkMethod::kCascade) {
+    LandmarkLevel salient;
+    salient.points = options.salient_points;
+    salient.iterations = 2;
+    salient.scale = 0.5;  // coarse: twice the context per patch, half the search
+    model.levels.push_back(salient);
+    LandmarkLevel coarse;  // every point, coarse
+    coarse.points = all;
+    coarse.iterations = 2;
+    coarse.scale = 0.5;
+    model.levels.push_back(coarse);
+    LandmarkLevel full;  // every point, fine
+    full.points = all;
+    full.iterations = options.final_iterations;
+    model.levels.push_back(full);
+  } else {
+    LandmarkLevel one;
+    one.points = all;
+    one.iterations = options.final_iterations;
+    one.use_mrf = options.method == LandmarkMethod::kPsm;
+    one.use_shape = options.method == LandmarkMethod::kAsm;
+    model.levels.push_back(one);
+  }
+  for (LandmarkLevel& level : model.levels) {
+    for (int p : level.points) {
+      if (p < 0 || p >= npts) return InvalidArgument("salient point index " + std::to_string(p) + " is out of range");
+    }
+    // Coarse levels see more of the face per patch: a third wider.
+    level.patch = (level.scale < 1.0 ? options.patch + options.patch / 3 : options.patch) | 1;
+  }
+
+  // Level by level: the current estimates of every training face (the
+  // previous level's output), their residuals set r_i and k_i, a held-out
+  // subset sets lambda, then the level runs on every face for the next.
+  std::vector<Shape> current(train.size());
+  for (size_t t = 0; t < train.size(); ++t) current[t] = ShapeFromBox(model, train[t].init_box);
+  {
+    std::vector<double> me;
+    for (size_t t = 0; t < train.size(); ++t) me.push_back(NormalisedMeanError(current[t], train[t].truth));
+    spdlog::info("train-landmarks: the detector's start: training median error {:.4f}", Median(me));
+  }
+  for (size_t l = 0; l < model.levels.size(); ++l) {
+    LandmarkLevel& level = model.levels[l];
+    const size_t n = level.points.size();
+    PERCEPT_ASSIGN_OR_RETURN(level.templates, LearnTemplates(model, level, train, threads));
+    BuildTree(&level, aligned, options.tree);
+    // r_i: the 90th percentile of the canonical residual, plus a margin.
+    level.radius.assign(n, 3);
+    level.candidates.assign(n, 1);
+    std::vector<std::vector<double>> resid(n);
+    for (size_t t = 0; t < train.size(); ++t) {
+      const Similarity inv = AlignSimilarity(model.shape.mean, current[t]).Inverse();
+      for (size_t i = 0; i < n; ++i) {
+        const int p = level.points[i];
+        const Eigen::Vector2d e = inv.Apply(Eigen::Vector2d(current[t].row(p).transpose())) -
+                                  inv.Apply(Eigen::Vector2d(train[t].truth.row(p).transpose()));
+        resid[i].push_back(e.norm() * level.scale);
+      }
+    }
+    for (size_t i = 0; i < n; ++i) level.radius[i] = std::clamp(static_cast<int>(std::ceil(Percentile(resid[i], 0.9))) + 2, 3, 40);
+    // k_i: how many local maxima are needed for the truth to be among them
+    // (within 2 px) on 85% of the faces, from 2 to 12.
+    {
+      std::vector<std::vector<int>> rank(n);
+      std::mutex rank_mu;
+      st = ParallelFor(train.size(), threads, [&](size_t t, int) {
+        const Similarity pose = LevelPose(AlignSimilarity(model.shape.mean, current[t]), level.scale);
+        const Similarity inv = pose.Inverse();
+        const Canvas c = MakeCanvas(train[t].grey, pose, LevelCanvas(model, level), model.smoothing);
+        std::vector<int> mine(n, 99);
+        for (size_t i = 0; i < n; ++i) {
+          const int p = level.points[i];
+          const Eigen::Vector2d x = inv.Apply(Eigen::Vector2d(current[t].row(p).transpose()));
+          const Eigen::Vector2d truth = inv.Apply(Eigen::Vector2d(train[t].truth.row(p).transpose()));
+          const std::vector<Candidate> cand =
+              Search(c, level.templates[i], level.patch, static_cast<int>(std::lround(x.x())),
+                     static_cast<int>(std::lround(x.y())), level.radius[i], 12);
+          for (size_t k = 0; k < cand.size(); ++k) {
+            if ((cand[k].pos - truth).norm() <= 2.0) {
+              mine[i] = static_cast<int>(k) + 1;
+              break;
+            }
+          }
+        }
+        std::lock_guard<std::mutex> lock(rank_mu);
+        for (size_t i = 0; i < n; ++i) rank[i].push_back(mine[i]);
+        return Status::Ok();
+      });
+      if (!st.ok()) return st;
+      for (size_t i = 0; i < n; ++i) {
+        std::vector<double> r(rank[i].begin(), rank[i].end());
+        level.candidates[i] = std::clamp(static_cast<int>(Percentile(r, 0.85)), 2, 12);
+        if (i < 7 || i % 10 == 0)
+          spdlog::debug("level {} point {}: radius {} rank median {} p85 {} found-within-12 {:.2f}", l,
+                        level.points[i], level.radius[i], Median(r), Percentile(r, 0.85),
+                        std::count_if(r.begin(), r.end(), [](double v) { return v < 99; }) / double(r.size()));
+      }
+    }
+    // lambda on the held-out faces (the last validation_faces): the level's
+    // mean error after its iterations.
+    if (level.use_mrf && options.lambdas.size() > 1) {
+      const size_t nv = std::min<size_t>(static_cast<size_t>(options.validation_faces), train.size());
+      double best_err = std::numeric_limits<double>::infinity();
+      double best_lambda = options.lambdas.front();
+      for (double lambda : options.lambdas) {
+        level.lambda = lambda;
+        std::vector<double> err(nv);
+        st = ParallelFor(nv, threads, [&](size_t v, int) {
+          const size_t t = train.size() - 1 - v;
+          Shape s = current[t];
+          for (int it = 0; it < level.iterations; ++it) s = SearchLevel(model, level, train[t].grey, s, it, nullptr);
+          double e = 0;
+          for (int p : level.points) e += (s.row(p) - train[t].truth.row(p)).norm();
+          err[v] = e / static_cast<double>(level.points.size()) /
+                   std::max(1e-9, (train[t].truth.row(36) - train[t].truth.row(45)).norm());
+          return Status::Ok();
+        });
+        if (!st.ok()) return st;
+        const double m = std::accumulate(err.begin(), err.end(), 0.0) / static_cast<double>(nv);
+        spdlog::debug("train-landmarks: level {} lambda {} error {:.4f}", l, lambda, m);
+        if (m < best_err) {
+          best_err = m;
+          best_lambda = lambda;
+        }
+      }
+      level.lambda = best_lambda;
+    }
+    // Run the level on every face: the next level's starting points.
+    st = ParallelFor(train.size(), threads, [&](size_t t, int) {
+      for (int it = 0; it < level.iterations; ++it)
+        current[t] = SearchLevel(model, level, train[t].grey, current[t], it, nullptr);
+      return Status::Ok();
+    });
+    if (!st.ok()) return st;
+    std::vector<double> me;
+    for (size_t t = 0; t < train.size(); ++t) me.push_back(NormalisedMeanError(current[t], train[t].truth));
+    spdlog::info("train-landmarks: level {} ({} points): lambda {}, median radius {}, training median error {:.4f}",
+                 l, n, level.lambda, level.radius[n / 2], Median(me));
+  }
+  return model;
+}
+
+}  // namespace percept::recognition2d
