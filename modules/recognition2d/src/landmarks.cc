@@ -708,8 +708,8 @@ StatusOr<LandmarkModel> TrainLandmarks(const std::vector<TrainingFace>& faces,
   }
 
   // Level by level: the current estimates of every training face (the
-  // previous level's output), their residuals set r_i and k_i, a held-out
-  // subset sets lambda, then the level runs on every face for the next.
+  // previous level's output), their residuals set r_i and k_i, a subset of
+  // them sets lambda, then the level runs on every face for the next.
   std::vector<Shape> current(train.size());
   for (size_t t = 0; t < train.size(); ++t) current[t] = ShapeFromBox(model, train[t].init_box);
   {
@@ -774,7 +774,8 @@ StatusOr<LandmarkModel> TrainLandmarks(const std::vector<TrainingFace>& faces,
                         std::count_if(r.begin(), r.end(), [](double v) { return v < 99; }) / double(r.size()));
       }
     }
-    // lambda on the held-out faces (the last validation_faces): the level's
+    // lambda on the last validation_faces training faces (they also train
+    // the templates, so this is not a held-out estimate): the level's
     // mean error after its iterations.
     if (level.use_mrf && options.lambdas.size() > 1) {
       const size_t nv = std::min<size_t>(static_cast<size_t>(options.validation_faces), train.size());

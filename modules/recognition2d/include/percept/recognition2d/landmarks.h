@@ -79,7 +79,7 @@ struct LandmarkTrainOptions {
   std::string tree = "mst";     // mst, star, chain
   int patch = 15;
   int final_iterations = 3;
-  std::vector<double> lambdas = {5, 10, 20, 40, 80, 160};  // tried on held-out faces
+  std::vector<double> lambdas = {5, 10, 20, 40, 80, 160};  // tried on the last validation_faces
   int validation_faces = 120;
   std::string face_cascade;     // Haar XML; "" = opencv-data's frontalface_alt2
   int threads = 0;
