@@ -70,7 +70,7 @@ Errors Evaluate(const LandmarkModel& model, const std::vector<TrainingFace>& tes
 }
 
 // Measured 2026-12-13 (median m_e on the 337 AFW crops, trained on the 870
-// HELEN crops): c-CSM 0.094, PSM 0.114, ASM-like 0.117. The
+// HELEN crops): c-CSM 0.090, PSM 0.110, ASM-like 0.119. The
 // margins below leave ~10% for thread scheduling and library versions.
 TEST(Landmarks, CascadeBeatsMrfOnlyAndAsmOnAfwCrops) {
   const std::string train_dir = kData + "/faces-helen-train-crops";
@@ -101,8 +101,8 @@ TEST(Landmarks, CascadeBeatsMrfOnlyAndAsmOnAfwCrops) {
     results[method] = e;
   }
   const Errors& ccsm = results[LandmarkMethod::kCascade];
-  EXPECT_LT(ccsm.Median(), 0.105);  // the goal is 0.04: not reached yet
-  EXPECT_LT(ccsm.Failures(0.1), 0.55);
+  EXPECT_LT(ccsm.Median(), 0.10);  // the goal is 0.04: not reached yet
+  EXPECT_LT(ccsm.Failures(0.1), 0.50);  // measured 43%
   // The seed paper's finding: the cascade with the shape model beats the MRF alone.
   EXPECT_LT(ccsm.Median(), results[LandmarkMethod::kPsm].Median());
   EXPECT_LT(ccsm.Median(), results[LandmarkMethod::kAsm].Median());

@@ -465,10 +465,30 @@ StatusOr<std::vector<std::vector<float>>> LearnTemplates(const LandmarkModel& mo
   std::mutex mu;
   Status st = ParallelFor(train.size(), threads, [&](size_t t, int) {
     const LoadedFace& f = train[t];
-    const Similarity pose = LevelPose(AlignSimilarity(model.shape.mean, f.truth), level.scale);
+    std::mt19937 rng(static_cast<unsigned>(t) * 7919u + 17u);
+    // The true pose, jittered as an estimated one would be (rotation +-6
+    // degrees, scale +-6%): templates that tolerate the search's pose errors.
+    std::uniform_real_distribution<double> jitter(-1.0, 1.0);
+    Similarity pose = AlignSimilarity(model.shape.mean, f.truth);
+    {
+      const double rot = 0.105 * jitter(rng), sc = 1.0 + 0.06 * jitter(rng);
+      const double ca = sc * std::cos(rot), sa = sc * std::sin(rot);
+      const Eigen::Vector2d c(model.canvas / 2.0, model.canvas / 2.0);
+      Similarity j;  // about the canvas centre
+      j.a = ca;
+      j.b = sa;
+      j.tx = c.x() - (ca * c.x() - sa * c.y());
+      j.ty = c.y() - (sa * c.x() + ca * c.y());
+      Similarity composed;  // pose o j
+      composed.a = pose.a * j.a - pose.b * j.b;
+      composed.b = pose.b * j.a + pose.a * j.b;
+      composed.tx = pose.a * j.tx - pose.b * j.ty + pose.tx;
+      composed.ty = pose.b * j.tx + pose.a * j.ty + pose.ty;
+      pose = composed;
+    }
+    pose = LevelPose(pose, level.scale);
     const Canvas c = MakeCanvas(f.grey, pose, LevelCanvas(model, level), model.smoothing);
     const Shape x = pose.Inverse().Apply(f.truth);
-    std::mt19937 rng(static_cast<unsigned>(t) * 7919u + 17u);
     std::uniform_real_distribution<double> ang(0, 2 * M_PI), rad(3.0, 10.0);
     std::vector<float> patch(static_cast<size_t>(dim));
     std::vector<Eigen::VectorXd> mp(n), mn;
