@@ -16,16 +16,13 @@
 
 #include "percept/recognition2d/detect.h"
 #include "percept/recognition2d/part_model.h"
+#include "synthetic_pyramid.h"
 
 namespace percept::recognition2d {
 namespace {
 
-FeatureMap RandomMap(int w, int h, std::mt19937* rng, float sigma = 1.f) {
-  FeatureMap m(w, h);
-  std::normal_distribution<float> n(0.f, sigma);
-  for (float& v : m.data) v = n(*rng);
-  return m;
-}
+using testing::RandomMap;
+
 
 PcaFilter RandomPca(int w, int h, int dims, std::mt19937* rng) {
   PcaFilter f;
@@ -41,20 +38,7 @@ PcaFilter RandomPca(int w, int h, int dims, std::mt19937* rng) {
 // Three levels: level 0 at twice the resolution of level 1 (interval 1), and
 // level 2 at half of level 1's, so roots at levels 1 and 2.
 FeaturePyramid SyntheticPyramid(std::mt19937* rng, int pad) {
-  FeaturePyramid p;
-  p.interval = 1;
-  p.pad_x = pad;
-  p.pad_y = pad;
-  p.image_width = 1000;
-  p.image_height = 1000;
-  p.levels.resize(3);
-  p.levels[0].features = RandomMap(30, 26, rng);
-  p.levels[0].cell_pixels = 4;
-  p.levels[1].features = RandomMap(15, 13, rng);
-  p.levels[1].cell_pixels = 8;
-  p.levels[2].features = RandomMap(10, 9, rng);
-  p.levels[2].cell_pixels = 16;
-  return p;
+  return testing::SyntheticPyramid(rng, pad, {{30, 26, 4}, {15, 13, 8}, {10, 9, 16}});
 }
 
 // Two components, three parts each at twice the resolution, with a cascade.

@@ -12,31 +12,17 @@
 #include <gtest/gtest.h>
 
 #include "percept/recognition2d/part_model.h"
+#include "synthetic_pyramid.h"
 
 namespace percept::recognition2d {
 namespace {
 
-FeatureMap RandomMap(int w, int h, std::mt19937* rng) {
-  FeatureMap m(w, h);
-  std::normal_distribution<float> n(0.f, 1.f);
-  for (float& v : m.data) v = n(*rng);
-  return m;
-}
+using testing::RandomMap;
+
 
 // A two-level pyramid: level 0 at twice the resolution of level 1.
 FeaturePyramid SyntheticPyramid(std::mt19937* rng, int pad) {
-  FeaturePyramid p;
-  p.interval = 1;
-  p.pad_x = pad;
-  p.pad_y = pad;
-  p.image_width = 1000;
-  p.image_height = 1000;
-  p.levels.resize(2);
-  p.levels[0].features = RandomMap(26, 22, rng);
-  p.levels[0].cell_pixels = 4;
-  p.levels[1].features = RandomMap(13, 11, rng);
-  p.levels[1].cell_pixels = 8;
-  return p;
+  return testing::SyntheticPyramid(rng, pad, {{26, 22, 4}, {13, 11, 8}});
 }
 
 // A star model (parts at twice the resolution) plus a chain: part 2 hangs
