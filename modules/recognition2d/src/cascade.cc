@@ -233,13 +233,7 @@ void CascadeLevel(const PartModel& model, int ci, const FeaturePyramid& pyramid,
       for (int i = 0; i < np && inside; ++i) {
         const Part& part = comp.parts[static_cast<size_t>(i)];
         const PartState& s = parts[static_cast<size_t>(i)];
-        Eigen::Vector2i a;
-        if (part.level_offset == 0) {
-          a = {rx + part.anchor.x(), ry + part.anchor.y()};
-        } else {
-          a = {2 * rx - pyramid.pad_x + 1 + part.anchor.x(),
-               2 * ry - pyramid.pad_y + 1 + part.anchor.y()};
-        }
+        const Eigen::Vector2i a = PartAnchor(part, rx, ry, pyramid.pad_x, pyramid.pad_y);
         inside = a.x() >= 0 && a.y() >= 0 && a.x() < s.full->width &&
                  a.y() < s.full->height;
         anchors[static_cast<size_t>(i)] = a;

@@ -15,14 +15,6 @@ namespace {
 
 constexpr float kNegInf = -std::numeric_limits<float>::infinity();
 
-// The part-level cell holding the parent's placement (px, py) plus the anchor.
-// At twice the resolution parent cell u maps to 2u + 1 (unpadded), see
-// Part::anchor.
-inline Eigen::Vector2i AnchoredPosition(const Part& part, int px, int py, int pad_x,
-                                        int pad_y) {
-  if (part.level_offset == 0) return {px + part.anchor.x(), py + part.anchor.y()};
-  return {2 * px - pad_x + 1 + part.anchor.x(), 2 * py - pad_y + 1 + part.anchor.y()};
-}
 
 // One part's result at one placement of its component: the best score of the
 // part's subtree for each anchored position, and where the part went.
@@ -47,7 +39,7 @@ void AddChildMessage(const Part& part, const PartMessage& msg, int pad_x, int pa
   const int mw = static_cast<int>(msg.value.cols());
   for (int y = 0; y < score->rows(); ++y) {
     for (int x = 0; x < score->cols(); ++x) {
-      const Eigen::Vector2i a = AnchoredPosition(part, x, y, pad_x, pad_y);
+      const Eigen::Vector2i a = PartAnchor(part, x, y, pad_x, pad_y);
       float m = kNegInf;
       if (a.x() >= 0 && a.y() >= 0 && a.x() < mw && a.y() < mh) m = msg.value(a.y(), a.x());
       (*score)(y, x) += m;
@@ -119,7 +111,7 @@ void BackTrack(const Component& comp, const ComponentLevel& cl, const FeaturePyr
     const Eigen::Vector2i parent =
         p.parent < 0 ? Eigen::Vector2i(x, y) : placed[static_cast<size_t>(p.parent)];
     const Eigen::Vector2i a =
-        AnchoredPosition(p, parent.x(), parent.y(), pyramid.pad_x, pyramid.pad_y);
+        PartAnchor(p, parent.x(), parent.y(), pyramid.pad_x, pyramid.pad_y);
     // The detection's score is finite, so every anchor lies inside its message.
     const Eigen::Vector2i q(msg.arg_x(a.y(), a.x()), msg.arg_y(a.y(), a.x()));
     placed[i] = q;
@@ -141,6 +133,11 @@ Box PyramidCellBox(const FeaturePyramid& pyramid, int level, int x, int y, int w
   b.x2 = b.x1 + w * pyramid.levels[l].cell_pixels;
   b.y2 = b.y1 + h * pyramid.levels[l].cell_pixels;
   return b;
+}
+
+Eigen::Vector2i PartAnchor(const Part& part, int px, int py, int pad_x, int pad_y) {
+  if (part.level_offset == 0) return {px + part.anchor.x(), py + part.anchor.y()};
+  return {2 * px - pad_x + 1 + part.anchor.x(), 2 * py - pad_y + 1 + part.anchor.y()};
 }
 
 double IoU(const Box& a, const Box& b) {

@@ -14,6 +14,7 @@
 #include "percept/core/progress.h"
 #include "percept/recognition2d/detect.h"
 #include "percept/recognition2d/part_model.h"
+#include "percept/recognition2d/sample.h"
 #include "percept/stages/images_artifact.h"
 #include "recognition2d_stages_internal.h"
 
@@ -26,6 +27,26 @@ using recognition2d::Box;
 using recognition2d::Detection;
 
 json BoxJson(const Box& b) { return {b.x1, b.y1, b.x2, b.y2}; }
+
+// Detections (or sampled hypotheses) as JSON: box, score, component, parts.
+json DetectionsJson(const recognition2d::PartModel& model, const std::vector<Detection>& dets) {
+  json jd = json::array();
+  for (const Detection& d : dets) {
+    json parts = json::array();
+    const recognition2d::Component& comp = model.components[static_cast<size_t>(d.component)];
+    for (size_t i = 0; i < d.parts.size(); ++i) {
+      parts.push_back({{"name", comp.parts[i].name},
+                       {"parent", comp.parts[i].parent},
+                       {"box", BoxJson(d.parts[i].box)},
+                       {"score", d.parts[i].score}});
+    }
+    jd.push_back({{"box", BoxJson(d.box)},
+                  {"score", d.score},
+                  {"component", d.component},
+                  {"parts", std::move(parts)}});
+  }
+  return jd;
+}
 
 // The image with detections drawn, written atomically as PNG.
 Status WriteVisualization(const std::string& image_path, const std::string& out_path,
@@ -73,6 +94,7 @@ Status Run(pipeline::StageContext& ctx) {
   opt.max_detections = static_cast<int>(p["max_detections"]);
   opt.threads = ctx.threads();
   const bool visualize = p["visualize"];
+  const int sample_count = static_cast<int>(p["sample_hypotheses"]);
   const std::string vis_dir = ctx.output_dir() + "/visualize";
   PERCEPT_RETURN_IF_ERROR(MakeDirs(vis_dir));
   // The smallest image the model can see: its largest root filter, plus the
@@ -99,25 +121,20 @@ Status Run(pipeline::StageContext& ctx) {
                    info.name, image.width, image.height, min_w, min_h);
     } else {
       dets = recognition2d::DetectParts(model, image, opt);
-    }
-    json jd = json::array();
-    for (const Detection& d : dets) {
-      json parts = json::array();
-      const recognition2d::Component& comp = model.components[static_cast<size_t>(d.component)];
-      for (size_t i = 0; i < d.parts.size(); ++i) {
-        parts.push_back({{"name", comp.parts[i].name},
-                         {"parent", comp.parts[i].parent},
-                         {"box", BoxJson(d.parts[i].box)},
-                         {"score", d.parts[i].score}});
+      if (sample_count > 0) {
+        recognition2d::SampleOptions so;
+        so.samples = sample_count;
+        so.beta = p["sample_beta"];
+        so.seed = ctx.seed();
+        PERCEPT_ASSIGN_OR_RETURN(
+            std::vector<Detection> hyp,
+            recognition2d::SamplePosterior(model, recognition2d::BuildPyramidFor(model, image, ctx.threads()), so));
+        ji["hypotheses"] = DetectionsJson(model, hyp);
       }
-      jd.push_back({{"box", BoxJson(d.box)},
-                    {"score", d.score},
-                    {"component", d.component},
-                    {"parts", std::move(parts)}});
-      best_score = std::max(best_score, d.score);
     }
+    ji["detections"] = DetectionsJson(model, dets);
+    for (const Detection& d : dets) best_score = std::max(best_score, d.score);
     total += dets.size();
-    ji["detections"] = std::move(jd);
     images.push_back(std::move(ji));
     if (visualize) {
       PERCEPT_RETURN_IF_ERROR(
@@ -152,7 +169,7 @@ pipeline::StageDef DetectParts2dStage() {
   pipeline::StageDef def;
   def.type = "detect_parts_2d";
   def.module = "recognition2d";
-  def.version = 1;
+  def.version = 2;
   def.summary = "Detects objects as parts on springs (deformable part models) in the images";
   def.params = {
       ParamSpec::Path("model", pipeline::PathKind::kExistingFile)
@@ -168,6 +185,14 @@ pipeline::StageDef DetectParts2dStage() {
       ParamSpec::Int("max_detections", 0).Min(0).Doc("per image, best first; 0 = all"),
       ParamSpec::Bool("visualize", false)
           .Doc("also write visualize/NAME.png: boxes (green), parts (blue), springs (yellow)"),
+      ParamSpec::Int("sample_hypotheses", 0)
+          .Range(0, 10000)
+          .Doc("also draw this many hypotheses per image from the posterior (star models; "
+               "`hypotheses` in detections.json, score = log marginal, boxes not clipped to the image); "
+               "0 = none"),
+      ParamSpec::Double("sample_beta", 1.0)
+          .Range(1e-6, 1e6)
+          .Doc("inverse temperature of the sampled posterior: larger = closer to the best detection"),
   };
   def.inputs = {{"images", true, "the images to search"}};
   def.outputs = {{"detections", "detections.json: per image, boxes, scores and part boxes"},

@@ -24,6 +24,9 @@ struct Box {
 // The image box of a w x h-cell filter placed with its top-left at cell
 // (x, y) of pyramid level `level` (FeaturePyramid::ToImageX's geometry).
 Box PyramidCellBox(const FeaturePyramid& pyramid, int level, int x, int y, int w, int h);
+// The rest position of `part` (its top-left cell at its own level) when its
+// parent is placed at cell (px, py): see Part::anchor.
+Eigen::Vector2i PartAnchor(const Part& part, int px, int py, int pad_x, int pad_y);
 // Intersection over union.
 double IoU(const Box& a, const Box& b);
 // Intersection over the area of `a` (voc-release's NMS overlap).
