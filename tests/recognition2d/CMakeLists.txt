@@ -8,6 +8,8 @@ file(GLOB R2D_DATA_TESTS CONFIGURE_DEPENDS *_data_test.cc)
 percept_test(recognition2d_tests unit
   SOURCES ${R2D_UNIT_TESTS}
   LIBS percept_recognition2d percept_core opencv_core opencv_imgproc opencv_imgcodecs)
+# ncc_search_test.cc tests a private unit of the module directly.
+target_include_directories(recognition2d_tests PRIVATE ${CMAKE_SOURCE_DIR}/modules/recognition2d/src)
 if(R2D_DATA_TESTS)
   percept_test(recognition2d_data_tests integration
     SOURCES ${R2D_DATA_TESTS}
