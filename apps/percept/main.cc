@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -221,6 +222,23 @@ int RunBa(const BaArgs& a) {
 
 }  // namespace
 
+// --workspace and --threads of the commands that run a generated pipeline.
+void AddGeneratedRunOptions(CLI::App* command, std::string* workspace, int* threads) {
+  command->add_option("--workspace", *workspace,
+                      "keep the run in this folder (default: a temporary folder, removed)");
+  command->add_option("--threads", *threads, "worker threads; 0 = all cores")
+      ->check(CLI::NonNegativeNumber);
+}
+
+// A command that builds a pipeline (yaml), runs it in its workspace, then
+// copies its results where the user asked (finish).
+struct GeneratedCommand {
+  const char* name;
+  std::string* workspace;
+  std::function<std::string(std::string* error)> yaml;
+  std::function<int(const percept::pipeline::RunReport&)> finish;
+};
+
 int main(int argc, char** argv) {
   EnableHugePagesAndReexec(argv);
   CLI::App app{"percept: structure from motion, point clouds, maps and recognition, "
@@ -314,10 +332,7 @@ int main(int argc, char** argv) {
       ->required();
   align->add_option("--aligned-out", align_args.aligned_out,
                     "write the moved source here (.ply, .pcd or .xyz)");
-  align->add_option("--workspace", align_args.workspace,
-                    "keep the run in this folder (default: a temporary folder, removed)");
-  align->add_option("--threads", threads, "worker threads; 0 = all cores")
-      ->check(CLI::NonNegativeNumber);
+  AddGeneratedRunOptions(align, &align_args.workspace, &threads);
 
   percept::app::SegmentArgs segment_args;
   auto* segment = app.add_subcommand(
@@ -339,10 +354,7 @@ int main(int argc, char** argv) {
       ->check(CLI::PositiveNumber);
   segment->add_option("--units", segment_args.units, "units of the file")
       ->check(CLI::IsMember({"m", "cm", "mm"}));
-  segment->add_option("--workspace", segment_args.workspace,
-                      "keep the run in this folder (default: a temporary folder, removed)");
-  segment->add_option("--threads", threads, "worker threads; 0 = all cores")
-      ->check(CLI::NonNegativeNumber);
+  AddGeneratedRunOptions(segment, &segment_args.workspace, &threads);
 
   percept::app::CompareArgs compare_args;
   auto* compare = app.add_subcommand(
@@ -362,10 +374,7 @@ int main(int argc, char** argv) {
       ->check(CLI::NonNegativeNumber);
   compare->add_option("--units", compare_args.units, "units of both files")
       ->check(CLI::IsMember({"m", "cm", "mm"}));
-  compare->add_option("--workspace", compare_args.workspace,
-                      "keep the run in this folder (default: a temporary folder, removed)");
-  compare->add_option("--threads", threads, "worker threads; 0 = all cores")
-      ->check(CLI::NonNegativeNumber);
+  AddGeneratedRunOptions(compare, &compare_args.workspace, &threads);
 
   percept::app::DetectPartsArgs detect_args;
   auto* detect = app.add_subcommand(
@@ -383,10 +392,7 @@ int main(int argc, char** argv) {
   detect->add_option("--max-detections", detect_args.max_detections,
                      "per image, best first; 0 = all")
       ->check(CLI::NonNegativeNumber);
-  detect->add_option("--workspace", detect_args.workspace,
-                     "keep the run in this folder (default: a temporary folder, removed)");
-  detect->add_option("--threads", threads, "worker threads; 0 = all cores")
-      ->check(CLI::NonNegativeNumber);
+  AddGeneratedRunOptions(detect, &detect_args.workspace, &threads);
 
   percept::app::LandmarksArgs landmarks_args;
   auto* landmarks = app.add_subcommand(
@@ -395,10 +401,7 @@ int main(int argc, char** argv) {
   landmarks->add_option("--images", landmarks_args.images, "folder of images")->required();
   landmarks->add_option("--out", landmarks_args.out, "folder for NAME.pts and summary.json")->required();
   landmarks->add_flag("--visualize", landmarks_args.visualize, "also write NAME.png with the points drawn");
-  landmarks->add_option("--workspace", landmarks_args.workspace,
-                        "keep the run in this folder (default: a temporary folder, removed)");
-  landmarks->add_option("--threads", threads, "worker threads; 0 = all cores")
-      ->check(CLI::NonNegativeNumber);
+  AddGeneratedRunOptions(landmarks, &landmarks_args.workspace, &threads);
 
   percept::app::TrainLandmarksArgs train_lm_args;
   auto* train_lm = app.add_subcommand(
@@ -478,33 +481,38 @@ int main(int argc, char** argv) {
         if (!path->empty()) std::filesystem::remove_all(*path, ec);
       }
     } remove_at_exit{&temporary_workspace};
-    // align and segment: a generated pipeline, in --workspace or a temporary folder.
-    const bool aligning = app.got_subcommand("align"), segmenting = app.got_subcommand("segment"),
-               comparing = app.got_subcommand("compare"),
-               detecting = app.got_subcommand("detect-parts"),
-               locating = app.got_subcommand("landmarks");
-    if (aligning || segmenting || comparing || detecting || locating) {
-      const char* name = aligning     ? "align"
-                         : segmenting ? "segment"
-                         : comparing  ? "compare"
-                         : detecting  ? "detect-parts"
-                                      : "landmarks";
+    // The generated-pipeline commands, in --workspace or a temporary folder.
+    namespace app_cmd = percept::app;
+    const std::vector<GeneratedCommand> generated = {
+        {"align", &align_args.workspace,
+         [&](std::string* e) { return app_cmd::AlignConfigYaml(align_args, e); },
+         [&](const auto& r) { return app_cmd::FinishAlign(align_args, r); }},
+        {"segment", &segment_args.workspace,
+         [&](std::string* e) { return app_cmd::SegmentConfigYaml(segment_args, e); },
+         [&](const auto& r) { return app_cmd::FinishSegment(segment_args, r); }},
+        {"compare", &compare_args.workspace,
+         [&](std::string* e) { return app_cmd::CompareConfigYaml(compare_args, e); },
+         [&](const auto& r) { return app_cmd::FinishCompare(compare_args, r); }},
+        {"detect-parts", &detect_args.workspace,
+         [&](std::string* e) { return app_cmd::DetectPartsConfigYaml(detect_args, e); },
+         [&](const auto& r) { return app_cmd::FinishDetectParts(detect_args, r); }},
+        {"landmarks", &landmarks_args.workspace,
+         [&](std::string* e) { return app_cmd::LandmarksConfigYaml(landmarks_args, e); },
+         [&](const auto& r) { return app_cmd::FinishLandmarks(landmarks_args, r); }},
+    };
+    const GeneratedCommand* command = nullptr;
+    for (const GeneratedCommand& g : generated) {
+      if (app.got_subcommand(g.name)) command = &g;
+    }
+    if (command != nullptr) {
+      const char* name = command->name;
       std::string error;
-      const std::string yaml =
-          aligning     ? percept::app::AlignConfigYaml(align_args, &error)
-          : segmenting ? percept::app::SegmentConfigYaml(segment_args, &error)
-          : comparing  ? percept::app::CompareConfigYaml(compare_args, &error)
-          : detecting  ? percept::app::DetectPartsConfigYaml(detect_args, &error)
-                       : percept::app::LandmarksConfigYaml(landmarks_args, &error);
+      const std::string yaml = command->yaml(&error);
       if (!error.empty()) {
         std::cerr << "percept " << name << ": " << error << "\n";
         return kUsageError;
       }
-      std::string ws = aligning     ? align_args.workspace
-                       : segmenting ? segment_args.workspace
-                       : comparing  ? compare_args.workspace
-                       : detecting  ? detect_args.workspace
-                                    : landmarks_args.workspace;
+      std::string ws = *command->workspace;
       if (ws.empty()) {
         std::string tmpl =
             (std::filesystem::temp_directory_path() / (std::string("percept-") + name + "-XXXXXX"))
@@ -571,11 +579,7 @@ int main(int argc, char** argv) {
       }
       return percept::ExitCodeFor(report.status);
     }
-    if (app.got_subcommand("align")) return percept::app::FinishAlign(align_args, report);
-    if (segmenting) return percept::app::FinishSegment(segment_args, report);
-    if (comparing) return percept::app::FinishCompare(compare_args, report);
-    if (detecting) return percept::app::FinishDetectParts(detect_args, report);
-    if (locating) return percept::app::FinishLandmarks(landmarks_args, report);
+    if (command != nullptr) return command->finish(report);
     return 0;
   } catch (const std::exception& e) {
     std::cerr << "percept: internal error: " << e.what() << "\n";
