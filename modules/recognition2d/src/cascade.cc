@@ -6,9 +6,9 @@
 #include <cstdint>
 #include <limits>
 #include <memory>
-#include <mutex>
 
 #include "percept/core/parallel.h"
+#include "pool.h"
 
 namespace percept::recognition2d::internal {
 namespace {
@@ -77,21 +77,7 @@ struct Scratch {
   std::vector<std::vector<ResponseCache>> caches;  // per worker
 };
 
-std::mutex g_scratch_mutex;
-std::vector<std::unique_ptr<Scratch>> g_scratch;  // free ones
-
-std::unique_ptr<Scratch> AcquireScratch() {
-  std::lock_guard<std::mutex> lock(g_scratch_mutex);
-  if (g_scratch.empty()) return std::make_unique<Scratch>();
-  std::unique_ptr<Scratch> s = std::move(g_scratch.back());
-  g_scratch.pop_back();
-  return s;
-}
-
-void ReleaseScratch(std::unique_ptr<Scratch> s) {
-  std::lock_guard<std::mutex> lock(g_scratch_mutex);
-  if (g_scratch.size() < 4) g_scratch.push_back(std::move(s));
-}
+Pool<Scratch> g_scratch(4);
 
 // What a part needs during the stage loop.
 struct PartState {
@@ -366,7 +352,7 @@ std::vector<Detection> DetectCascade(const PartModel& model,
       }
     }
   }
-  std::unique_ptr<Scratch> scratch = AcquireScratch();
+  std::unique_ptr<Scratch> scratch = g_scratch.Acquire();
   std::vector<PcaLevel>& pca = scratch->pca;
   if (pca.size() < static_cast<size_t>(nlevels))
     pca.resize(static_cast<size_t>(nlevels));
@@ -404,7 +390,7 @@ std::vector<Detection> DetectCascade(const PartModel& model,
     return Status::Ok();
   });
   (void)ignored;
-  ReleaseScratch(std::move(scratch));
+  g_scratch.Release(std::move(scratch));
   std::vector<Detection> all;
   for (std::vector<Detection>& f : found) {
     for (Detection& d : f) all.push_back(std::move(d));

@@ -199,10 +199,10 @@ FeaturePyramid BuildPyramidFor(const PartModel& model, const Image& image, int t
 std::vector<Detection> DetectParts(const PartModel& model, const Image& image,
                                    const DetectOptions& options) {
   // A pooled pyramid: repeated detections reuse its memory.
-  std::unique_ptr<FeaturePyramid> pyramid = internal::AcquirePyramid();
+  std::unique_ptr<FeaturePyramid> pyramid = internal::PyramidPool().Acquire();
   internal::BuildPyramidInto(image, PyramidOptionsFor(model, options.threads), pyramid.get());
   std::vector<Detection> dets = DetectParts(model, *pyramid, options);
-  internal::ReleasePyramid(std::move(pyramid));
+  internal::PyramidPool().Release(std::move(pyramid));
   return dets;
 }
 

@@ -6,13 +6,13 @@
 #include <cstddef>
 #include <cstdint>
 #include <memory>
-#include <mutex>
 
 #include <immintrin.h>
 
 #include "percept/core/parallel.h"
 #include "opencv_image.h"
 #include "planar.h"
+#include "pool.h"
 
 namespace percept::recognition2d {
 namespace {
@@ -299,21 +299,7 @@ struct PyramidScratch {
   std::vector<std::array<std::vector<float>, 2>> hists;
 };
 
-std::mutex g_scratch_mutex;
-std::vector<std::unique_ptr<PyramidScratch>> g_scratch;  // free ones
-
-std::unique_ptr<PyramidScratch> AcquireScratch() {
-  std::lock_guard<std::mutex> lock(g_scratch_mutex);
-  if (g_scratch.empty()) return std::make_unique<PyramidScratch>();
-  std::unique_ptr<PyramidScratch> s = std::move(g_scratch.back());
-  g_scratch.pop_back();
-  return s;
-}
-
-void ReleaseScratch(std::unique_ptr<PyramidScratch> s) {
-  std::lock_guard<std::mutex> lock(g_scratch_mutex);
-  if (g_scratch.size() < 2) g_scratch.push_back(std::move(s));
-}
+internal::Pool<PyramidScratch> g_scratch(2);
 
 }  // namespace
 
@@ -375,23 +361,11 @@ namespace internal {
 
 namespace {
 
-std::mutex g_pyramid_mutex;
-std::vector<std::unique_ptr<FeaturePyramid>> g_pyramids;  // free ones
+Pool<FeaturePyramid> g_pyramids(2);
 
 }  // namespace
 
-std::unique_ptr<FeaturePyramid> AcquirePyramid() {
-  std::lock_guard<std::mutex> lock(g_pyramid_mutex);
-  if (g_pyramids.empty()) return std::make_unique<FeaturePyramid>();
-  std::unique_ptr<FeaturePyramid> p = std::move(g_pyramids.back());
-  g_pyramids.pop_back();
-  return p;
-}
-
-void ReleasePyramid(std::unique_ptr<FeaturePyramid> pyramid) {
-  std::lock_guard<std::mutex> lock(g_pyramid_mutex);
-  if (g_pyramids.size() < 2) g_pyramids.push_back(std::move(pyramid));
-}
+Pool<FeaturePyramid>& PyramidPool() { return g_pyramids; }
 
 void BuildPyramidInto(const Image& image, const PyramidOptions& options, FeaturePyramid* out) {
   FeaturePyramid& pyramid = *out;
@@ -423,7 +397,7 @@ void BuildPyramidInto(const Image& image, const PyramidOptions& options, Feature
   // even (cvRound). Its gradients are computed once, and from them level
   // i + extra at sbin and, for i < extra, part octave level i at sbin / 2.
   // One job per chain of scales i, i + interval, ...; finest chains first.
-  std::unique_ptr<PyramidScratch> scratch = AcquireScratch();
+  std::unique_ptr<PyramidScratch> scratch = g_scratch.Acquire();
   if (scratch->resized.size() < static_cast<size_t>(max_scale)) {
     scratch->resized.resize(static_cast<size_t>(max_scale));
     scratch->hists.resize(static_cast<size_t>(max_scale));
@@ -465,7 +439,7 @@ void BuildPyramidInto(const Image& image, const PyramidOptions& options, Feature
   });
   (void)ignored;
   if (!scratch->resized.empty()) scratch->resized[0].release();  // a header on the image
-  ReleaseScratch(std::move(scratch));
+  g_scratch.Release(std::move(scratch));
 }
 
 }  // namespace internal

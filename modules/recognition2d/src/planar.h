@@ -8,6 +8,7 @@
 
 #include "percept/recognition2d/grid.h"
 #include "percept/recognition2d/hog.h"
+#include "pool.h"
 
 namespace percept::recognition2d::internal {
 
@@ -36,7 +37,6 @@ void BuildPyramidInto(const Image& image, const PyramidOptions& options, Feature
 
 // A process-wide pool of pyramids for DetectParts on images: acquire one,
 // build into it, release it.
-std::unique_ptr<FeaturePyramid> AcquirePyramid();
-void ReleasePyramid(std::unique_ptr<FeaturePyramid> pyramid);
+Pool<FeaturePyramid>& PyramidPool();
 
 }  // namespace percept::recognition2d::internal
