@@ -120,16 +120,20 @@ Status Run(pipeline::StageContext& ctx) {
       spdlog::warn("detect_parts_2d: {} ({}x{}) is smaller than the model ({}x{} px): no detections",
                    info.name, image.width, image.height, min_w, min_h);
     } else {
-      dets = recognition2d::DetectParts(model, image, opt);
       if (sample_count > 0) {
+        // One pyramid for the detections and the hypotheses.
+        const recognition2d::FeaturePyramid pyramid =
+            recognition2d::BuildPyramidFor(model, image, ctx.threads());
+        dets = recognition2d::DetectParts(model, pyramid, opt);
         recognition2d::SampleOptions so;
         so.samples = sample_count;
         so.beta = p["sample_beta"];
         so.seed = ctx.seed();
-        PERCEPT_ASSIGN_OR_RETURN(
-            std::vector<Detection> hyp,
-            recognition2d::SamplePosterior(model, recognition2d::BuildPyramidFor(model, image, ctx.threads()), so));
+        PERCEPT_ASSIGN_OR_RETURN(std::vector<Detection> hyp,
+                                 recognition2d::SamplePosterior(model, pyramid, so));
         ji["hypotheses"] = DetectionsJson(model, hyp);
+      } else {
+        dets = recognition2d::DetectParts(model, image, opt);
       }
     }
     ji["detections"] = DetectionsJson(model, dets);
