@@ -11,15 +11,20 @@
 
 namespace percept::recognition2d::internal {
 
-inline StatusOr<nlohmann::json> ReadJsonFile(const std::string& path) {
-  StatusOr<std::string> text = ReadFile(path);
-  if (!text.ok()) return text.status();
+// `text` is the content of `path` (named in the error).
+inline StatusOr<nlohmann::json> ParseJsonText(const std::string& text, const std::string& path) {
   try {
-    return nlohmann::json::parse(*text);
+    return nlohmann::json::parse(text);
   } catch (const nlohmann::json::parse_error& e) {
     return ParseError(path + ": byte " + std::to_string(e.byte) +
                       ": not valid JSON (truncated or corrupt model file?): " + e.what());
   }
+}
+
+inline StatusOr<nlohmann::json> ReadJsonFile(const std::string& path) {
+  StatusOr<std::string> text = ReadFile(path);
+  if (!text.ok()) return text.status();
+  return ParseJsonText(*text, path);
 }
 
 }  // namespace percept::recognition2d::internal

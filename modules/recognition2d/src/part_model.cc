@@ -588,7 +588,11 @@ StatusOr<PartModel> ReadAnyPartModel(const std::string& path) {
   if (!text.ok()) return text.status();
   const size_t first = text->find_first_not_of(" \t\r\n");
   if (first != std::string::npos && (*text)[first] == '<') return ReadOpenCvDpmModel(path);
-  if (first != std::string::npos && (*text)[first] == '{') return ReadPartModel(path);
+  if (first != std::string::npos && (*text)[first] == '{') {
+    StatusOr<json> parsed = internal::ParseJsonText(*text, path);  // the file is read once
+    if (!parsed.ok()) return parsed.status();
+    return PartModelFromJson(*parsed, path);
+  }
   return ParseError(path + ": byte " + std::to_string(first == std::string::npos ? 0 : first) +
                     ": not a part model (expected percept's JSON '{' or OpenCV's XML '<')");
 }
