@@ -55,6 +55,7 @@ add_subdirectory(modules/pipeline)
 add_subdirectory(modules/sfm)
 add_subdirectory(modules/cloud)
 add_subdirectory(modules/recognition2d)
+add_subdirectory(modules/maps)
 add_subdirectory(apps/percept)
 
 if(PERCEPT_BUILD_TESTS)

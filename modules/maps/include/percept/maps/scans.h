@@ -1,0 +1,74 @@
+// Scan sequences: the input of every map.
+//
+// A Scan holds its points in the sensor frame and its pose sensor -> world
+// (p_world = R p_sensor + t, the sensor origin in world coordinates is t).
+//
+// Sources:
+//   - a folder of scans (PLY, PCD, XYZ/TXT; read with the cloud module, in
+//     name order) plus an optional pose file;
+//   - OctoMap's scan-graph file (.graph), read and written with OctoMap's own
+//     ScanGraph (points in the node frame, pose per node, edges ignored).
+//
+// Pose file: one line per scan, `name tx ty tz qx qy qz qw` (sensor -> world,
+// Hamilton quaternion, any sign); blank lines and lines starting with '#' are
+// skipped. `name` is the scan's file name with or without its extension.
+// Errors name the file and line:col: a wrong field count, a non-finite value,
+// a quaternion whose norm is not 1 within 1e-3 (smaller deviations are
+// normalised), a duplicate name.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "percept/cloud/io.h"
+#include "percept/core/point_set.h"
+#include "percept/core/pose.h"
+#include "percept/core/status.h"
+
+namespace percept::maps {
+
+struct Scan {
+  std::string name;             // file stem, or "scan_<id>" for .graph nodes
+  PointSet points;              // sensor frame
+  Rigid3 world_from_sensor;     // the pose (identity when has_pose is false)
+  bool has_pose = false;
+};
+
+struct PoseEntry {
+  std::string name;
+  Rigid3 world_from_sensor;
+};
+
+StatusOr<std::vector<PoseEntry>> ReadPoseFile(const std::string& path);
+// Atomic (temporary file, then rename). `comment` lines are written first,
+// each prefixed with "# ".
+Status WritePoseFile(const std::string& path, const std::vector<PoseEntry>& poses,
+                     const std::string& comment = "");
+std::vector<PoseEntry> PosesOf(const std::vector<Scan>& scans);
+
+struct ReadScansOptions {
+  cloud::Units units = cloud::Units::kMetres;
+  // Poses for the scans (empty: none; every scan then has has_pose false).
+  // Every scan must have exactly one line, and every line a scan.
+  std::string pose_file;
+};
+
+// The scans of `dir` (files with a cloud extension, sorted by name). An empty
+// folder, an empty scan, or a pose file that does not match the scans is an
+// error naming the file.
+StatusOr<std::vector<Scan>> ReadScanFolder(const std::string& dir,
+                                           const ReadScansOptions& options = {});
+
+// OctoMap .graph (binary ScanGraph). Nodes become scans named scan_<id>
+// (zero-padded to 4 digits) with has_pose true. A file OctoMap cannot parse is
+// an error naming it.
+StatusOr<std::vector<Scan>> ReadScanGraph(const std::string& path);
+// Writes `scans` as an OctoMap .graph with their poses (one node each, ids
+// 0..n-1, an edge between consecutive nodes carrying the relative pose).
+// Atomic.
+Status WriteScanGraph(const std::string& path, const std::vector<Scan>& scans);
+
+// `scan`'s points in world coordinates (positions only).
+PointSet WorldPoints(const Scan& scan);
+
+}  // namespace percept::maps

@@ -1,0 +1,567 @@
+#include "percept/maps/occupancy_map.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <future>
+#include <sstream>
+#include <thread>
+
+#include <octomap/OcTree.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "percept/cloud/io.h"
+#include "percept/core/atomic_file.h"
+#include "percept/core/parallel.h"
+
+namespace percept::maps {
+namespace {
+
+using Key = uint64_t;  // k0 | k1 << 16 | k2 << 32
+constexpr Key kEmpty = ~Key{0};
+
+Key Pack(const octomap::OcTreeKey& k) {
+  return Key{k[0]} | (Key{k[1]} << 16) | (Key{k[2]} << 32);
+}
+octomap::OcTreeKey Unpack(Key k) {
+  return octomap::OcTreeKey(static_cast<uint16_t>(k), static_cast<uint16_t>(k >> 16),
+                            static_cast<uint16_t>(k >> 32));
+}
+// Spreads the 16 bits of v to every third bit.
+uint64_t Spread3(uint64_t v) {
+  v &= 0xffff;
+  v = (v | (v << 32)) & 0x1f00000000ffffull;
+  v = (v | (v << 16)) & 0x1f0000ff0000ffull;
+  v = (v | (v << 8)) & 0x100f00f00f00f00full;
+  v = (v | (v << 4)) & 0x10c30c30c30c30c3ull;
+  v = (v | (v << 2)) & 0x1249249249249249ull;
+  return v;
+}
+uint64_t Morton(Key k) {
+  return Spread3(k) | (Spread3(k >> 16) << 1) | (Spread3(k >> 32) << 2);
+}
+
+// Open-addressing set of packed keys (linear probing, load <= 1/2).
+class KeySet {
+ public:
+  KeySet() { Rehash(1 << 12); }
+  void Insert(Key k) {
+    size_t i = Hash(k) & mask_;
+    while (true) {
+      const Key cur = slots_[i];
+      if (cur == k) return;
+      if (cur == kEmpty) break;
+      i = (i + 1) & mask_;
+    }
+    slots_[i] = k;
+    if (++size_ * 2 > slots_.size()) Rehash(slots_.size() * 2);
+  }
+  bool Contains(Key k) const {
+    size_t i = Hash(k) & mask_;
+    while (true) {
+      const Key cur = slots_[i];
+      if (cur == k) return true;
+      if (cur == kEmpty) return false;
+      i = (i + 1) & mask_;
+    }
+  }
+  template <class F>
+  void ForEach(F&& f) const {
+    for (Key k : slots_) {
+      if (k != kEmpty) f(k);
+    }
+  }
+  size_t size() const { return size_; }
+
+ private:
+  static size_t Hash(Key k) {
+    k ^= k >> 29;
+    k *= 0xbf58476d1ce4e5b9ull;
+    k ^= k >> 32;
+    return static_cast<size_t>(k);
+  }
+  void Rehash(size_t n) {
+    std::vector<Key> old = std::move(slots_);
+    slots_.assign(n, kEmpty);
+    mask_ = n - 1;
+    size_ = 0;
+    for (Key k : old) {
+      if (k != kEmpty) {
+        size_t i = Hash(k) & mask_;
+        while (slots_[i] != kEmpty) i = (i + 1) & mask_;
+        slots_[i] = k;
+        ++size_;
+      }
+    }
+  }
+  std::vector<Key> slots_;
+  size_t mask_ = 0;
+  size_t size_ = 0;
+};
+
+octomath::Pose6D OctomapPose(const Rigid3& pose) {
+  const Eigen::Quaterniond& q = pose.rotation;
+  return octomath::Pose6D(
+      octomath::Vector3(static_cast<float>(pose.translation.x()),
+                        static_cast<float>(pose.translation.y()),
+                        static_cast<float>(pose.translation.z())),
+      octomath::Quaternion(static_cast<float>(q.w()), static_cast<float>(q.x()),
+                           static_cast<float>(q.y()), static_cast<float>(q.z())));
+}
+
+// The per-scan update: free and occupied voxels, disjoint, in Morton order.
+struct ScanUpdate {
+  std::vector<Key> free;
+  std::vector<Key> occupied;
+  size_t points = 0;
+};
+
+void SortMorton(std::vector<Key>* keys) {
+  std::vector<std::pair<uint64_t, Key>> tagged(keys->size());
+  for (size_t i = 0; i < keys->size(); ++i) tagged[i] = {Morton((*keys)[i]), (*keys)[i]};
+  std::sort(tagged.begin(), tagged.end());
+  for (size_t i = 0; i < keys->size(); ++i) (*keys)[i] = tagged[i].second;
+}
+
+// What OctoMap's computeUpdate / computeDiscreteUpdate compute, on `threads`
+// threads.
+ScanUpdate ComputeUpdate(const octomap::OcTree& tree, const Scan& scan, double max_range,
+                         bool discretize, int threads) {
+  // Move the end points to the world exactly as graph2tree does (single
+  // precision, OctoMap's own transform), sensor origin included.
+  octomap::Pointcloud cloud;
+  cloud.reserve(scan.points.size());
+  for (Eigen::Index i = 0; i < scan.points.positions.cols(); ++i) {
+    const Eigen::Vector3d p = scan.points.positions.col(i) + scan.points.origin;
+    cloud.push_back(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()));
+  }
+  const octomath::Pose6D frame = OctomapPose(scan.world_from_sensor);
+  const octomap::point3d sensor_local = frame.inv().transform(frame.trans());
+  cloud.transform(frame);
+  const octomap::point3d origin = frame.transform(sensor_local);
+  if (discretize) {
+    octomap::Pointcloud unique;
+    unique.reserve(cloud.size());
+    KeySet seen;
+    for (size_t i = 0; i < cloud.size(); ++i) {
+      const octomap::OcTreeKey k = tree.coordToKey(cloud[i]);
+      const size_t before = seen.size();
+      seen.Insert(Pack(k));
+      if (seen.size() != before) unique.push_back(tree.keyToCoord(k));
+    }
+    cloud = std::move(unique);
+  }
+
+  const size_t n = cloud.size();
+  const int t = std::max(1, std::min<int>(threads, static_cast<int>(n / 256) + 1));
+  std::vector<KeySet> free_sets(t), occupied_sets(t);
+  auto work = [&](int w) {
+    octomap::KeyRay ray;
+    const size_t begin = n * w / t, end = n * (w + 1) / t;
+    KeySet& free = free_sets[w];
+    KeySet& occupied = occupied_sets[w];
+    for (size_t i = begin; i < end; ++i) {
+      const octomap::point3d& p = cloud[i];
+      if (max_range < 0.0 || (p - origin).norm() <= max_range) {
+        if (tree.computeRayKeys(origin, p, ray)) {
+          for (const octomap::OcTreeKey& k : ray) free.Insert(Pack(k));
+        }
+        octomap::OcTreeKey key;
+        if (tree.coordToKeyChecked(p, key)) occupied.Insert(Pack(key));
+      } else {
+        const octomap::point3d direction = (p - origin).normalized();
+        const octomap::point3d new_end = origin + direction * static_cast<float>(max_range);
+        if (tree.computeRayKeys(origin, new_end, ray)) {
+          for (const octomap::OcTreeKey& k : ray) free.Insert(Pack(k));
+        }
+      }
+    }
+  };
+  if (t == 1) {
+    work(0);
+  } else {
+    std::vector<std::thread> pool;
+    for (int w = 1; w < t; ++w) pool.emplace_back(work, w);
+    work(0);
+    for (std::thread& th : pool) th.join();
+  }
+  // Merge: occupied wins over free.
+  KeySet& occupied = occupied_sets[0];
+  for (int w = 1; w < t; ++w) occupied_sets[w].ForEach([&](Key k) { occupied.Insert(k); });
+  KeySet& free = free_sets[0];
+  for (int w = 1; w < t; ++w) free_sets[w].ForEach([&](Key k) { free.Insert(k); });
+  ScanUpdate update;
+  update.points = scan.points.size();
+  update.occupied.reserve(occupied.size());
+  occupied.ForEach([&](Key k) { update.occupied.push_back(k); });
+  update.free.reserve(free.size());
+  free.ForEach([&](Key k) {
+    if (!occupied.Contains(k)) update.free.push_back(k);
+  });
+  SortMorton(&update.free);
+  SortMorton(&update.occupied);
+  return update;
+}
+
+uint64_t AvailableMemory() {
+  std::ifstream in("/proc/meminfo");
+  std::string name;
+  uint64_t kb = 0;
+  std::string unit;
+  while (in >> name >> kb >> unit) {
+    if (name == "MemAvailable:") return kb * 1024;
+  }
+  return 8ull << 30;
+}
+
+std::string Gigabytes(uint64_t bytes) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.2f GB", bytes / 1e9);
+  return buf;
+}
+
+}  // namespace
+
+struct OccupancyMap::Impl {
+  explicit Impl(double resolution) : tree(resolution) {}
+  octomap::OcTree tree;
+};
+
+Status OccupancyOptions::Check() const {
+  if (!(resolution > 0) || !std::isfinite(resolution)) {
+    return InvalidArgument("occupancy: resolution must be > 0 metres");
+  }
+  if (!(prob_miss >= 0 && prob_miss < prob_hit && prob_hit <= 1)) {
+    return InvalidArgument("occupancy: expected 0 <= prob_miss < prob_hit <= 1");
+  }
+  if (!(clamping_min >= 0 && clamping_min < clamping_max && clamping_max <= 1)) {
+    return InvalidArgument("occupancy: expected 0 <= clamping_min < clamping_max <= 1");
+  }
+  // 16-bit keys: the map spans 2^16 leaves per axis.
+  return Status::Ok();
+}
+
+OccupancyMap::OccupancyMap(const OccupancyOptions& options)
+    : options_(options), impl_(std::make_unique<Impl>(options.resolution)) {
+  impl_->tree.setProbHit(options.prob_hit);
+  impl_->tree.setProbMiss(options.prob_miss);
+  impl_->tree.setClampingThresMin(options.clamping_min);
+  impl_->tree.setClampingThresMax(options.clamping_max);
+}
+OccupancyMap::~OccupancyMap() = default;
+OccupancyMap::OccupancyMap(OccupancyMap&&) noexcept = default;
+OccupancyMap& OccupancyMap::operator=(OccupancyMap&&) noexcept = default;
+
+double OccupancyMap::resolution() const { return impl_->tree.getResolution(); }
+
+StatusOr<OccupancyMap> OccupancyMap::Read(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return NotFound(path + ": cannot open the OctoMap file");
+  std::string first;
+  std::getline(in, first);
+  in.seekg(0);
+  const bool is_bt = first.rfind("# Octomap OcTree binary file", 0) == 0;
+  const bool is_ot = first.rfind("# Octomap OcTree file", 0) == 0;
+  if (!is_bt && !is_ot) {
+    return ParseError(path + ": byte 0: expected '# Octomap OcTree binary file' (.bt) or "
+                      "'# Octomap OcTree file' (.ot), found '" + first.substr(0, 40) + "'");
+  }
+  OccupancyMap map;
+  if (is_bt) {
+    if (!map.impl_->tree.readBinary(in)) {
+      return ParseError(path + ": OctoMap could not read the binary tree (truncated or damaged?)");
+    }
+  } else {
+    std::unique_ptr<octomap::AbstractOcTree> tree(octomap::AbstractOcTree::read(in));
+    auto* octree = dynamic_cast<octomap::OcTree*>(tree.get());
+    if (octree == nullptr) {
+      return ParseError(path + ": OctoMap could not read it as an OcTree (truncated, damaged, or "
+                        "another tree type?)");
+    }
+    map.impl_ = std::make_unique<Impl>(octree->getResolution());
+    map.impl_->tree.swapContent(*octree);
+    map.impl_->tree.setProbHit(octree->getProbHit());
+    map.impl_->tree.setProbMiss(octree->getProbMiss());
+    map.impl_->tree.setClampingThresMin(octree->getClampingThresMin());
+    map.impl_->tree.setClampingThresMax(octree->getClampingThresMax());
+  }
+  const octomap::OcTree& t = map.impl_->tree;
+  map.options_.resolution = t.getResolution();
+  map.options_.prob_hit = t.getProbHit();
+  map.options_.prob_miss = t.getProbMiss();
+  map.options_.clamping_min = t.getClampingThresMin();
+  map.options_.clamping_max = t.getClampingThresMax();
+  return map;
+}
+
+uint64_t OccupancyMap::EstimateBytes(const std::vector<Scan>& scans,
+                                     const OccupancyOptions& options) {
+  const double res = options.resolution;
+  double total = 0;
+  Eigen::Vector3d lo = Eigen::Vector3d::Constant(INFINITY), hi = -lo;
+  for (const Scan& s : scans) {
+    const Eigen::Vector3d o = s.world_from_sensor.translation;
+    Eigen::Vector3d slo = o, shi = o;
+    double cells = 0;
+    const Eigen::Matrix3d r = s.world_from_sensor.rotation.toRotationMatrix();
+    for (Eigen::Index i = 0; i < s.points.positions.cols(); ++i) {
+      const Eigen::Vector3d local = s.points.positions.col(i) + s.points.origin;
+      double range = local.norm();
+      if (options.max_range >= 0) range = std::min(range, options.max_range);
+      cells += range / res + 1;
+      const Eigen::Vector3d w = r * local + o;
+      slo = slo.cwiseMin(w);
+      shi = shi.cwiseMax(w);
+    }
+    const Eigen::Vector3d extent = (shi - slo) / res + Eigen::Vector3d::Ones();
+    total += std::min(cells, extent.prod());
+    lo = lo.cwiseMin(slo);
+    hi = hi.cwiseMax(shi);
+  }
+  if (scans.empty()) return 0;
+  const double union_cells = ((hi - lo) / res + Eigen::Vector3d::Ones()).prod();
+  const double voxels = std::min(total, union_cells);
+  // A leaf (16 bytes) plus its share of the inner nodes above it (each 16
+  // bytes and an 8-pointer child array), counted as if a quarter of the
+  // leaves had a parent of their own: an upper bound for scanned geometry.
+  return static_cast<uint64_t>(voxels * (16.0 + 0.25 * (16.0 + 64.0)));
+}
+
+StatusOr<InsertStats> OccupancyMap::Insert(const std::vector<Scan>& scans) {
+  PERCEPT_RETURN_IF_ERROR(options_.Check());
+  for (const Scan& s : scans) {
+    if (!s.has_pose) return InvalidArgument("occupancy: scan '" + s.name + "' has no pose");
+  }
+  InsertStats stats;
+  stats.estimated_bytes = EstimateBytes(scans, options_);
+  const uint64_t limit =
+      options_.max_memory_bytes > 0 ? options_.max_memory_bytes : AvailableMemory() / 10 * 8;
+  if (stats.estimated_bytes > limit) {
+    return FailedPrecondition(
+        "occupancy: the map would need about " + Gigabytes(stats.estimated_bytes) + " at " +
+        std::to_string(options_.resolution) + " m resolution, more than the " + Gigabytes(limit) +
+        " allowed (80% of the memory available): choose a coarser resolution or a max_range");
+  }
+  const auto start = std::chrono::steady_clock::now();
+  const int threads = ResolveThreads(options_.threads, 1u << 20);
+  octomap::OcTree& tree = impl_->tree;
+  auto apply = [&](const ScanUpdate& u) {
+    for (Key k : u.free) tree.updateNode(Unpack(k), false, false);
+    for (Key k : u.occupied) tree.updateNode(Unpack(k), true, false);
+    stats.free_updates += u.free.size();
+    stats.occupied_updates += u.occupied.size();
+    stats.points += u.points;
+    ++stats.scans;
+  };
+  // Cast the rays of scan i + 1 while the updates of scan i are applied. The
+  // key computation only reads the tree's key geometry (resolution), never
+  // its nodes, so the two can run at once.
+  const int cast_threads = std::max(1, threads - 1);
+  std::future<ScanUpdate> next;
+  auto launch = [&](size_t i) {
+    return std::async(std::launch::async, [&, i] {
+      return ComputeUpdate(tree, scans[i], options_.max_range, options_.discretize,
+                           i == 0 ? threads : cast_threads);
+    });
+  };
+  if (!scans.empty()) next = launch(0);
+  for (size_t i = 0; i < scans.size(); ++i) {
+    ScanUpdate current = next.get();
+    if (i + 1 < scans.size()) next = launch(i + 1);
+    if (options_.cancelled && options_.cancelled()) {
+      if (next.valid()) next.wait();
+      return Cancelled("occupancy: interrupted after " + std::to_string(i) + " scans");
+    }
+    apply(current);
+    if (options_.progress) options_.progress(i + 1, scans.size());
+  }
+  stats.time_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return stats;
+}
+
+void OccupancyMap::Prune() { impl_->tree.prune(); }
+
+void OccupancyMap::ToMaxLikelihood() {
+  impl_->tree.toMaxLikelihood();
+  impl_->tree.prune();
+}
+
+Status OccupancyMap::WriteOt(const std::string& path) const {
+  std::ostringstream out(std::ios::binary);
+  if (!impl_->tree.write(out)) return IoError(path + ": OctoMap could not serialise the tree");
+  return WriteFileAtomic(path, out.str());
+}
+
+Status OccupancyMap::WriteBt(const std::string& path) {
+  ToMaxLikelihood();
+  std::ostringstream out(std::ios::binary);
+  if (!impl_->tree.writeBinaryConst(out)) {
+    return IoError(path + ": OctoMap could not serialise the tree");
+  }
+  return WriteFileAtomic(path, out.str());
+}
+
+OccupancyStats OccupancyMap::Stats() const {
+  const octomap::OcTree& tree = impl_->tree;
+  OccupancyStats s;
+  s.resolution = tree.getResolution();
+  s.nodes = tree.size();
+  s.memory_bytes = tree.memoryUsage();
+  s.full_grid_bytes = tree.size() > 0 ? tree.memoryFullGrid() : 0;
+  for (auto it = tree.begin_tree(), end = tree.end_tree(); it != end; ++it) {
+    if (tree.isNodeAtThreshold(*it)) ++s.thresholded_nodes;
+    if (it.isLeaf()) {
+      ++s.leaves;
+      if (tree.isNodeOccupied(*it)) {
+        ++s.occupied_leaves;
+      } else {
+        ++s.free_leaves;
+      }
+    }
+  }
+  if (tree.size() > 0) {
+    tree.getMetricMin(s.min.x(), s.min.y(), s.min.z());
+    tree.getMetricMax(s.max.x(), s.max.y(), s.max.z());
+  }
+  return s;
+}
+
+Occupancy OccupancyMap::At(const Eigen::Vector3d& p) const {
+  const octomap::OcTreeNode* node = impl_->tree.search(p.x(), p.y(), p.z());
+  if (node == nullptr) return Occupancy::kUnknown;
+  return impl_->tree.isNodeOccupied(node) ? Occupancy::kOccupied : Occupancy::kFree;
+}
+
+double OccupancyMap::Probability(const Eigen::Vector3d& p) const {
+  const octomap::OcTreeNode* node = impl_->tree.search(p.x(), p.y(), p.z());
+  return node == nullptr ? -1.0 : node->getOccupancy();
+}
+
+bool OccupancyMap::CastRay(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,
+                           double max_range, bool ignore_unknown, Eigen::Vector3d* hit) const {
+  octomap::point3d end;
+  const bool found = impl_->tree.castRay(
+      octomap::point3d(origin.x(), origin.y(), origin.z()),
+      octomap::point3d(direction.x(), direction.y(), direction.z()), end, ignore_unknown,
+      max_range);
+  if (found && hit != nullptr) *hit = Eigen::Vector3d(end.x(), end.y(), end.z());
+  return found;
+}
+
+namespace {
+std::vector<Voxel> Leaves(const octomap::OcTree& tree, bool occupied) {
+  std::vector<Voxel> out;
+  for (auto it = tree.begin_leafs(), end = tree.end_leafs(); it != end; ++it) {
+    if (tree.isNodeOccupied(*it) != occupied) continue;
+    out.push_back({Eigen::Vector3d(it.getX(), it.getY(), it.getZ()), it.getSize(),
+                   it->getOccupancy()});
+  }
+  return out;
+}
+
+bool SameNode(const octomap::OcTree& a, const octomap::OcTreeNode* na, const octomap::OcTree& b,
+              const octomap::OcTreeNode* nb, bool compare_log_odds, float eps) {
+  if (a.isNodeOccupied(na) != b.isNodeOccupied(nb)) return false;
+  if (compare_log_odds && std::abs(na->getLogOdds() - nb->getLogOdds()) > eps) return false;
+  for (unsigned i = 0; i < 8; ++i) {
+    const bool ea = a.nodeChildExists(na, i), eb = b.nodeChildExists(nb, i);
+    if (ea != eb) return false;
+    if (ea && !SameNode(a, a.getNodeChild(na, i), b, b.getNodeChild(nb, i), compare_log_odds, eps)) {
+      return false;
+    }
+  }
+  return true;
+}
+}  // namespace
+
+std::vector<Voxel> OccupancyMap::OccupiedVoxels() const { return Leaves(impl_->tree, true); }
+std::vector<Voxel> OccupancyMap::FreeVoxels() const { return Leaves(impl_->tree, false); }
+
+bool OccupancyMap::SameTree(const OccupancyMap& other, bool compare_log_odds, float eps) const {
+  const octomap::OcTree& a = impl_->tree;
+  const octomap::OcTree& b = other.impl_->tree;
+  if (a.getResolution() != b.getResolution() || a.size() != b.size()) return false;
+  if (a.getRoot() == nullptr || b.getRoot() == nullptr) return a.getRoot() == b.getRoot();
+  return SameNode(a, a.getRoot(), b, b.getRoot(), compare_log_odds, eps);
+}
+
+Status OccupancyMap::WriteOccupiedPly(const std::string& path) const {
+  const std::vector<Voxel> voxels = OccupiedVoxels();
+  PointSet points;
+  points.Resize(voxels.size());
+  points.colors.resize(3, static_cast<Eigen::Index>(voxels.size()));
+  double zlo = INFINITY, zhi = -INFINITY;
+  for (const Voxel& v : voxels) {
+    zlo = std::min(zlo, v.center.z());
+    zhi = std::max(zhi, v.center.z());
+  }
+  cv::Mat ramp(1, 256, CV_8UC1);
+  for (int i = 0; i < 256; ++i) ramp.at<uint8_t>(0, i) = static_cast<uint8_t>(i);
+  cv::Mat jet;
+  cv::applyColorMap(ramp, jet, cv::COLORMAP_JET);
+  for (size_t i = 0; i < voxels.size(); ++i) {
+    const Eigen::Index c = static_cast<Eigen::Index>(i);
+    points.positions.col(c) = voxels[i].center;
+    const int level = zhi > zlo ? static_cast<int>(255 * (voxels[i].center.z() - zlo) / (zhi - zlo)) : 0;
+    const cv::Vec3b bgr = jet.at<cv::Vec3b>(0, level);
+    points.colors.col(c) << bgr[2], bgr[1], bgr[0];
+  }
+  return cloud::WriteCloud(path, points);
+}
+
+Status OccupancyMap::WriteTopViewPng(const std::string& path) const {
+  const octomap::OcTree& tree = impl_->tree;
+  if (tree.size() == 0) return FailedPrecondition(path + ": the map is empty, no top view");
+  const OccupancyStats s = Stats();
+  double res = tree.getResolution();
+  // At most 4096 pixels on a side.
+  const double span = std::max(s.max.x() - s.min.x(), s.max.y() - s.min.y());
+  while (span / res > 4096) res *= 2;
+  const int w = std::max(1, static_cast<int>(std::ceil((s.max.x() - s.min.x()) / res)));
+  const int h = std::max(1, static_cast<int>(std::ceil((s.max.y() - s.min.y()) / res)));
+  cv::Mat top(h, w, CV_32F, cv::Scalar(-INFINITY));
+  cv::Mat seen(h, w, CV_8U, cv::Scalar(0));
+  for (auto it = tree.begin_leafs(), end = tree.end_leafs(); it != end; ++it) {
+    const double half = it.getSize() / 2;
+    const int x0 = std::clamp(static_cast<int>((it.getX() - half - s.min.x()) / res), 0, w - 1);
+    const int x1 = std::clamp(static_cast<int>((it.getX() + half - s.min.x()) / res - 1e-9), 0, w - 1);
+    const int y0 = std::clamp(static_cast<int>((it.getY() - half - s.min.y()) / res), 0, h - 1);
+    const int y1 = std::clamp(static_cast<int>((it.getY() + half - s.min.y()) / res - 1e-9), 0, h - 1);
+    const bool occ = tree.isNodeOccupied(*it);
+    const float top_z = static_cast<float>(it.getZ() + half);
+    for (int y = y0; y <= y1; ++y) {
+      for (int x = x0; x <= x1; ++x) {
+        seen.at<uint8_t>(h - 1 - y, x) = 1;
+        if (occ) top.at<float>(h - 1 - y, x) = std::max(top.at<float>(h - 1 - y, x), top_z);
+      }
+    }
+  }
+  cv::Mat level(h, w, CV_8U, cv::Scalar(0));
+  const double zr = std::max(1e-9, s.max.z() - s.min.z());
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      const float z = top.at<float>(y, x);
+      if (std::isfinite(z)) {
+        level.at<uint8_t>(y, x) =
+            static_cast<uint8_t>(std::clamp(255.0 * (z - s.min.z()) / zr, 0.0, 255.0));
+      }
+    }
+  }
+  cv::Mat image;
+  cv::applyColorMap(level, image, cv::COLORMAP_JET);
+  for (int y = 0; y < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      if (std::isfinite(top.at<float>(y, x))) continue;
+      image.at<cv::Vec3b>(y, x) =
+          seen.at<uint8_t>(y, x) ? cv::Vec3b(210, 210, 210) : cv::Vec3b(255, 255, 255);
+    }
+  }
+  std::vector<uchar> png;
+  if (!cv::imencode(".png", image, png)) return IoError(path + ": could not encode the PNG");
+  return WriteFileAtomic(path, std::string(png.begin(), png.end()));
+}
+
+}  // namespace percept::maps
