@@ -25,11 +25,13 @@
 #include "percept/stages/cloud.h"
 #include "percept/stages/core.h"
 #include "percept/stages/features.h"
+#include "percept/stages/maps.h"
 #include "percept/stages/geometry.h"
 #include "percept/stages/optim.h"
 #include "percept/stages/recognition2d.h"
 #include "percept/stages/sfm.h"
 #include "cloud_commands.h"
+#include "map_commands.h"
 #include "recognition_commands.h"
 #include "reconstruct.h"
 
@@ -403,6 +405,27 @@ int main(int argc, char** argv) {
   landmarks->add_flag("--visualize", landmarks_args.visualize, "also write NAME.png with the points drawn");
   AddGeneratedRunOptions(landmarks, &landmarks_args.workspace, &threads);
 
+  percept::app::MapArgs map_args;
+  auto* map = app.add_subcommand(
+      "map", "scans with odometry -> graph SLAM (ICP + loop closure) and an OctoMap occupancy map");
+  map->add_option("--scans", map_args.scans, "folder of scans (.ply, .pcd, .xyz; sensor frame)");
+  map->add_option("--poses", map_args.poses,
+                  "pose file for --scans: `name tx ty tz qx qy qz qw` per line (sensor -> world)");
+  map->add_option("--graph", map_args.graph, "OctoMap scan graph (.graph) instead of --scans");
+  map->add_option("--out", map_args.out,
+                  "folder for poses.txt, graph.g2o, merged.ply and one folder per map")
+      ->required();
+  map->add_option("--resolution", map_args.resolution, "map resolution in metres")
+      ->check(CLI::PositiveNumber);
+  map->add_option("--maps", map_args.maps, "maps to build: occupancy,elevation,mls");
+  map->add_option("--ground-truth", map_args.ground_truth,
+                  "ground-truth pose file: reports the ATE and RPE");
+  map->add_option("--units", map_args.units, "units of the scan files")
+      ->check(CLI::IsMember({"m", "cm", "mm"}));
+  map->add_flag("--no-optimize", map_args.no_optimize,
+                "take the poses as given (no scan matching), as graph2tree does");
+  AddGeneratedRunOptions(map, &map_args.workspace, &threads);
+
   percept::app::TrainLandmarksArgs train_lm_args;
   auto* train_lm = app.add_subcommand(
       "train-landmarks", "train a landmark model on NAME.jpg + NAME.pts pairs (68 lines x y)");
@@ -431,6 +454,7 @@ int main(int argc, char** argv) {
   if (reg.ok()) reg = percept::stages::RegisterSfmStages(registry);
   if (reg.ok()) reg = percept::stages::RegisterCloudStages(registry);
   if (reg.ok()) reg = percept::stages::RegisterRecognition2dStages(registry);
+  if (reg.ok()) reg = percept::stages::RegisterMapsStages(registry);
   if (!reg.ok()) {
     std::cerr << "percept: internal error: " << reg.message() << "\n";
     return 1;
@@ -496,6 +520,9 @@ int main(int argc, char** argv) {
         {"detect-parts", &detect_args.workspace,
          [&](std::string* e) { return app_cmd::DetectPartsConfigYaml(detect_args, e); },
          [&](const auto& r) { return app_cmd::FinishDetectParts(detect_args, r); }},
+        {"map", &map_args.workspace,
+         [&](std::string* e) { return app_cmd::MapConfigYaml(map_args, e); },
+         [&](const auto& r) { return app_cmd::FinishMap(map_args, r); }},
         {"landmarks", &landmarks_args.workspace,
          [&](std::string* e) { return app_cmd::LandmarksConfigYaml(landmarks_args, e); },
          [&](const auto& r) { return app_cmd::FinishLandmarks(landmarks_args, r); }},

@@ -6,6 +6,7 @@
 #include <atomic>
 #include <functional>
 #include <map>
+#include <mutex>
 #include <set>
 #include <numeric>
 
@@ -295,8 +296,11 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
   const bool has_guess = has_odometry;
   if (o.pose_role == ScanGraphOptions::PoseRole::kInitialGuess) has_odometry = false;
   const int threads = ResolveThreads(o.threads, n);
+  std::mutex report_mutex;  // progress is reported from the matching threads
   auto report = [&](const std::string& phase, size_t done, size_t total) {
-    if (o.progress) o.progress(phase, done, total);
+    if (!o.progress) return;
+    std::lock_guard<std::mutex> lock(report_mutex);
+    o.progress(phase, done, total);
   };
   auto cancelled = [&] { return o.cancelled && o.cancelled(); };
 

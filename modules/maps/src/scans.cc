@@ -312,6 +312,36 @@ Status WriteScanGraph(const std::string& path, const std::vector<Scan>& scans) {
   return WriteFileAtomic(path, out.str());
 }
 
+Status CheckScanUnits(const std::vector<Scan>& scans, double max_ratio) {
+  std::vector<double> extents;
+  for (const Scan& s : scans) {
+    if (s.points.empty()) {
+      extents.push_back(0);
+      continue;
+    }
+    const Eigen::Vector3d lo = s.points.positions.rowwise().minCoeff();
+    const Eigen::Vector3d hi = s.points.positions.rowwise().maxCoeff();
+    extents.push_back((hi - lo).norm());
+  }
+  std::vector<double> sorted = extents;
+  std::sort(sorted.begin(), sorted.end());
+  const double median = sorted.empty() ? 0 : sorted[sorted.size() / 2];
+  if (!(median > 0)) return Status::Ok();
+  for (size_t k = 0; k < scans.size(); ++k) {
+    if (!(extents[k] > 0)) continue;
+    const double ratio = std::max(extents[k] / median, median / extents[k]);
+    if (ratio > max_ratio) {
+      char buf[256];
+      std::snprintf(buf, sizeof(buf),
+                    "scan '%s' spans %.4g while the median scan spans %.4g (%.0fx): is it in "
+                    "other units (`units`)?",
+                    scans[k].name.c_str(), extents[k], median, ratio);
+      return InvalidArgument(buf);
+    }
+  }
+  return Status::Ok();
+}
+
 PointSet WorldPoints(const Scan& scan) {
   PointSet out;
   out.Resize(scan.points.size());

@@ -91,6 +91,8 @@ struct ScanGraphOptions {
   int threads = 0;
   uint64_t seed = 0;
   std::function<bool()> cancelled;
+  // Called with "prepare", "sequential", "loop closure" (one call at a time,
+  // from any thread).
   std::function<void(const std::string& phase, size_t done, size_t total)> progress;
   Status Check() const;
 };

@@ -68,6 +68,11 @@ StatusOr<std::vector<Scan>> ReadScanGraph(const std::string& path);
 // Atomic.
 Status WriteScanGraph(const std::string& path, const std::vector<Scan>& scans);
 
+// A scan whose extent (bounding-box diagonal) differs from the median scan's
+// by more than `max_ratio` (a scan in millimetres among scans in metres is
+// about 1000x off) is InvalidArgument naming it, both extents and the ratio.
+Status CheckScanUnits(const std::vector<Scan>& scans, double max_ratio = 100);
+
 // `scan`'s points in world coordinates (positions only).
 PointSet WorldPoints(const Scan& scan);
 
