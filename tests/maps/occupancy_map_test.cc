@@ -6,8 +6,12 @@
 #include <octomap/OcTree.h>
 
 #include <cmath>
+#include <cstring>
+#include <limits>
 #include <random>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "percept/maps/occupancy_map.h"
 #include "percept/maps/scans.h"
@@ -219,6 +223,164 @@ TEST(OccupancyMap, ScansWithoutPoseAndBadOptionsAreRefused) {
   OccupancyOptions o;
   o.prob_hit = 0.3;
   EXPECT_FALSE(o.Check().ok());
+}
+
+// The byte offset N of a "PATH: byte N: ..." message; npos when absent.
+size_t ByteOffset(const std::string& path, const std::string& message) {
+  const std::string prefix = path + ": byte ";
+  if (message.rfind(prefix, 0) != 0) return std::string::npos;
+  return std::stoul(message.substr(prefix.size()));
+}
+
+// Read checks the header and the node records before OctoMap parses them: a
+// damaged file is a ParseError "PATH: byte N: ...", never a crash.
+TEST(OccupancyMap, ReadRefusesDamagedFilesWithNameAndByteOffset) {
+  test::TempDir dir;
+  EXPECT_EQ(OccupancyMap::Read(dir.Sub("missing.bt")).status().code(), StatusCode::kNotFound);
+
+  octomap::OcTree tree(0.1);
+  for (double x = 0.05; x < 2.0; x += 0.1) tree.updateNode(octomap::point3d(x, 0.05, 0.05), true);
+  const std::string good = dir.Sub("good.bt");
+  ASSERT_TRUE(tree.writeBinary(good));
+  const std::string bytes = test::Slurp(good);
+  const size_t data = bytes.find("data\n") + 5;
+  const std::string good_ot = dir.Sub("good.ot");
+  ASSERT_TRUE(tree.write(good_ot));
+  const std::string ot_bytes = test::Slurp(good_ot);
+  const size_t ot_data = ot_bytes.find("data\n") + 5;
+  std::string nan_ot = ot_bytes;  // the root's log-odds
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  std::memcpy(&nan_ot[ot_data], &nan, sizeof(nan));
+
+  constexpr size_t kAny = std::string::npos;
+  struct Case {
+    std::string name, content, expect;
+    size_t offset_min, offset_max;  // the byte offset in the message; kAny: any
+  };
+  const std::string bt_head = "# Octomap OcTree binary file\nid OcTree\n";  // 39 bytes
+  const std::string all_inner(4000, '\xff');  // every child "has children": too deep
+  const std::vector<Case> cases = {
+      {"empty.bt", "", "empty", 0, 0},
+      {"garbage.bt", "hello world\n", "expected '# Octomap", 0, 0},
+      {"noheader.bt", bt_head, "header ends", 39, 39},
+      {"nores.bt", bt_head + "size 1\ndata\n", "no 'res'", 51, 51},
+      {"badres.bt", bt_head + "res -1\ndata\n", "expected 'res", 39, 39},
+      {"badkey.bt", bt_head + "colour 1\nres 0.1\ndata\n", "unknown header key", 39, 39},
+      {"truncated.bt", bytes.substr(0, data + 10), "truncated", data, data + 10},
+      // The record at depth 15 (the 16th) claims children.
+      {"deep.bt", bytes.substr(0, data) + all_inner, "depth", data + 30, data + 30},
+      {"wrongsize.bt", bt_head + "size 5\nres 0.1\ndata\n" + std::string(2, '\0'), "size 5", 39,
+       39},
+      {"color.ot", "# Octomap OcTree file\nid ColorOcTree\nsize 1\nres 0.1\ndata\n", "ColorOcTree",
+       22, 22},
+      {"truncated.ot", ot_bytes.substr(0, ot_bytes.size() - 3), "truncated", ot_data, kAny},
+      {"nan.ot", nan_ot, "non-finite", ot_data, ot_data},
+  };
+  for (const Case& c : cases) {
+    const std::string path = dir.Sub(c.name);
+    test::Spit(path, c.content);
+    auto map = OccupancyMap::Read(path);
+    ASSERT_FALSE(map.ok()) << c.name;
+    const std::string& message = map.status().message();
+    EXPECT_EQ(map.status().code(), StatusCode::kParseError) << message;
+    EXPECT_NE(message.find(path), std::string::npos) << message;
+    EXPECT_NE(message.find(c.expect), std::string::npos) << c.name << ": " << message;
+    const size_t offset = ByteOffset(path, message);
+    ASSERT_NE(offset, std::string::npos) << "no 'PATH: byte N: ' in: " << message;
+    EXPECT_GE(offset, c.offset_min) << message;
+    if (c.offset_max != kAny) {
+      EXPECT_LE(offset, c.offset_max) << message;
+    }
+  }
+  // The undamaged files read, with OctoMap's tree.
+  for (const std::string& path : {good, good_ot}) {
+    auto map = OccupancyMap::Read(path);
+    ASSERT_TRUE(map.ok()) << map.status().ToString();
+    EXPECT_EQ(map->Stats().nodes, tree.size()) << path;
+    EXPECT_EQ(map->Stats().occupied_leaves, 20u) << path;
+  }
+}
+
+TEST(OccupancyMap, EmptyMapsRoundTrip) {
+  test::TempDir dir;
+  OccupancyMap map;
+  ASSERT_TRUE(map.WriteBt(dir.Sub("e.bt")).ok());
+  ASSERT_TRUE(map.WriteOt(dir.Sub("e.ot")).ok());
+  for (const std::string& path : {dir.Sub("e.bt"), dir.Sub("e.ot")}) {
+    StatusOr<OccupancyMap> read = OccupancyMap::Read(path);
+    ASSERT_TRUE(read.ok()) << read.status().ToString();
+    EXPECT_EQ(read->Stats().nodes, 0u);
+    EXPECT_TRUE(read->Bounds().isEmpty());
+    EXPECT_TRUE(read->SameTree(map, true));
+  }
+}
+
+// Create + SetBox / SetVoxel, and the queries on the result, with exact
+// answers: a free 1 m cube [0, 1]^3 of 0.1 m voxels, one occupied voxel.
+TEST(OccupancyMap, CreateAndSetBoxBuildSyntheticMaps) {
+  EXPECT_EQ(OccupancyMap::Create(0.0).status().code(), StatusCode::kInvalidArgument);
+  EXPECT_FALSE(OccupancyMap::Create(-0.1).ok());
+  EXPECT_FALSE(OccupancyMap::Create(std::nan("")).ok());
+  StatusOr<OccupancyMap> created = OccupancyMap::Create(0.1);
+  ASSERT_TRUE(created.ok()) << created.status().ToString();
+  OccupancyMap& map = *created;
+  EXPECT_DOUBLE_EQ(map.resolution(), 0.1);
+  EXPECT_TRUE(map.Bounds().isEmpty());
+  EXPECT_FALSE(map.IsFree({0.05, 0.05, 0.05})) << "outside the (empty) bounds";
+  EXPECT_TRUE(std::isinf(map.DistanceToOccupied({0.0, 0.0, 0.0}, 1.0)));
+
+  map.SetBox({0.05, 0.05, 0.05}, {0.95, 0.95, 0.95}, Occupancy::kFree);
+  OccupancyStats s = map.Stats();
+  EXPECT_EQ(s.free_leaves, 1000u);
+  EXPECT_EQ(s.occupied_leaves, 0u);
+  Eigen::AlignedBox3d b = map.Bounds();
+  EXPECT_LT(b.min().norm(), 1e-6);
+  EXPECT_LT((b.max() - Eigen::Vector3d::Ones()).norm(), 1e-6);
+
+  map.SetVoxel({0.52, 0.47, 0.33}, Occupancy::kOccupied);  // centre (0.55, 0.45, 0.35)
+  s = map.Stats();
+  EXPECT_EQ(s.free_leaves, 999u);
+  EXPECT_EQ(s.occupied_leaves, 1u);
+  EXPECT_EQ(map.At({0.55, 0.45, 0.35}), Occupancy::kOccupied);
+  EXPECT_GT(map.Probability({0.55, 0.45, 0.35}), 0.9);
+  EXPECT_FALSE(map.IsFree({0.55, 0.45, 0.35}));
+  EXPECT_TRUE(map.IsFree({0.15, 0.45, 0.35}));
+  EXPECT_FALSE(map.IsFree({1.5, 0.45, 0.35})) << "outside the bounds";
+  EXPECT_FALSE(map.IsFree({std::nan(""), 0.45, 0.35}));
+  EXPECT_EQ(map.At({std::nan(""), 0.0, 0.0}), Occupancy::kUnknown);
+  EXPECT_EQ(map.At({1e9, 0.0, 0.0}), Occupancy::kUnknown) << "outside the key range";
+  EXPECT_NEAR(map.DistanceToOccupied({0.15, 0.45, 0.35}, 1.0), 0.4, 1e-9);
+  EXPECT_NEAR(map.DistanceToOccupied({0.55, 0.45, 0.35}, 1e-6), 0.0, 1e-9);
+  EXPECT_TRUE(std::isinf(map.DistanceToOccupied({0.15, 0.45, 0.35}, 0.3)));
+  EXPECT_TRUE(std::isinf(map.DistanceToOccupied({0.15, 0.45, 0.35}, -1.0)));
+
+  // Unknown inside the bounds: free only when unknown counts as free.
+  map.SetVoxel({0.95, 0.95, 0.95}, Occupancy::kUnknown);
+  EXPECT_EQ(map.At({0.95, 0.95, 0.95}), Occupancy::kUnknown);
+  EXPECT_EQ(map.Stats().free_leaves, 998u);
+  EXPECT_TRUE(map.IsFree({0.95, 0.95, 0.95}));
+  EXPECT_FALSE(map.IsFree({0.95, 0.95, 0.95}, /*unknown_is_free=*/false));
+
+  // The bounds follow a change; a box with a corner outside the key range
+  // sets nothing.
+  map.SetBox({1.05, 0.05, 0.05}, {1.05, 0.05, 0.05}, Occupancy::kOccupied);
+  EXPECT_NEAR(map.Bounds().max().x(), 1.1, 1e-6);
+  const size_t nodes = map.Stats().nodes;
+  map.SetBox({0.05, 0.05, 0.05}, {1e9, 0.05, 0.05}, Occupancy::kOccupied);
+  EXPECT_EQ(map.Stats().nodes, nodes);
+  EXPECT_EQ(map.Stats().occupied_leaves, 2u);
+
+  // Files: what the builders made reads back as the same tree.
+  test::TempDir dir;
+  ASSERT_TRUE(map.WriteOt(dir.Sub("s.ot")).ok());
+  StatusOr<OccupancyMap> ot = OccupancyMap::Read(dir.Sub("s.ot"));
+  ASSERT_TRUE(ot.ok()) << ot.status().ToString();
+  EXPECT_TRUE(ot->SameTree(map, true, 0.0f));
+  ASSERT_TRUE(map.WriteBt(dir.Sub("s.bt")).ok());
+  StatusOr<OccupancyMap> bt = OccupancyMap::Read(dir.Sub("s.bt"));
+  ASSERT_TRUE(bt.ok()) << bt.status().ToString();
+  EXPECT_TRUE(bt->SameTree(map, false));
+  EXPECT_TRUE(bt->Bounds().isApprox(map.Bounds()));
 }
 
 }  // namespace

@@ -3,9 +3,14 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <future>
+#include <limits>
+#include <mutex>
+#include <optional>
 #include <sstream>
+#include <streambuf>
 #include <thread>
 
 #include <octomap/OcTree.h>
@@ -13,6 +18,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "octree_access.h"
 #include "percept/cloud/io.h"
 #include "percept/core/atomic_file.h"
 #include "percept/core/parallel.h"
@@ -223,12 +229,227 @@ std::string Gigabytes(uint64_t bytes) {
   return buf;
 }
 
+// ---------------------------------------------------------------------------
+// File checks before OctoMap parses the data: its recursive node readers
+// trust their input, so a damaged file could recurse without bound or read
+// past the end of the data.
+
+constexpr int kTreeDepth = 16;
+
+Status FileError(const std::string& path, size_t offset, const std::string& what) {
+  return ParseError(path + ": byte " + std::to_string(offset) + ": " + what);
+}
+
+struct TreeHeader {
+  bool binary = false;  // .bt
+  std::string id;
+  size_t id_offset = 0;  // of the `id` line
+  bool has_size = false;
+  size_t size = 0;         // nodes, from the `size` line
+  size_t size_offset = 0;  // of the `size` line
+  double resolution = 0.0;
+  size_t data_offset = 0;  // first byte after the `data` line
+};
+
+StatusOr<TreeHeader> ParseHeader(const std::string& path, const std::string& bytes) {
+  if (bytes.empty()) return FileError(path, 0, "empty file (expected an OctoMap .bt or .ot)");
+  TreeHeader header;
+  size_t pos = 0;
+  auto next_line = [&](std::string* line) {
+    const size_t end = bytes.find('\n', pos);
+    if (end == std::string::npos) return false;
+    *line = bytes.substr(pos, end - pos);
+    if (!line->empty() && line->back() == '\r') line->pop_back();
+    pos = end + 1;
+    return true;
+  };
+  const std::string first = bytes.substr(0, bytes.find('\n'));
+  if (first.rfind("# Octomap OcTree binary file", 0) == 0) {
+    header.binary = true;
+  } else if (first.rfind("# Octomap OcTree file", 0) != 0) {
+    return FileError(path, 0,
+                     "expected '# Octomap OcTree binary file' (.bt) or '# Octomap OcTree file' "
+                     "(.ot), found '" + first.substr(0, 40) + "'");
+  }
+  std::string line;
+  next_line(&line);  // the first line
+  while (true) {
+    const size_t line_start = pos;
+    if (!next_line(&line)) return FileError(path, line_start, "header ends before the 'data' line");
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream in(line);
+    std::string key;
+    in >> key;
+    if (key == "data") break;
+    if (key == "id") {
+      in >> header.id;
+      header.id_offset = line_start;
+    } else if (key == "size") {
+      long long size = -1;
+      if (!(in >> size) || size < 0) {
+        return FileError(path, line_start, "expected 'size <number of nodes>', found '" + line + "'");
+      }
+      header.size = static_cast<size_t>(size);
+      header.has_size = true;
+      header.size_offset = line_start;
+    } else if (key == "res") {
+      if (!(in >> header.resolution) || !std::isfinite(header.resolution) ||
+          header.resolution <= 0.0) {
+        return FileError(path, line_start, "expected 'res <leaf size > 0>', found '" + line + "'");
+      }
+    } else {
+      return FileError(path, line_start,
+                       "unknown header key '" + key + "' (expected id, size, res or data)");
+    }
+  }
+  header.data_offset = pos;
+  if (header.resolution <= 0.0) return FileError(path, pos, "header has no 'res' line");
+  if (header.binary) {
+    if (!header.id.empty() && header.id != "OcTree") {
+      return FileError(path, header.id_offset,
+                       "binary tree id '" + header.id + "' is not supported (expected OcTree)");
+    }
+  } else if (header.id != "OcTree") {
+    return FileError(path, header.id_offset,
+                     "tree id '" + header.id +
+                         "' is not supported (expected OcTree; ColorOcTree and others carry "
+                         "other node data)");
+  }
+  return header;
+}
+
+// Walks the node records from `offset` without building anything: .bt (2
+// bytes per inner node, 2 bits per child: 1 free leaf, 2 occupied leaf,
+// 3 inner) or .ot (per node a float log-odds and a byte of child bits).
+class DataWalker {
+ public:
+  DataWalker(const std::string& bytes, size_t offset, bool binary)
+      : bytes_(bytes), pos_(offset), binary_(binary) {}
+
+  // False with error_offset() / error() set when the data is malformed.
+  bool Walk() {
+    nodes_ = 1;  // the root
+    return binary_ ? WalkBinary(0) : WalkFull(0);
+  }
+  size_t nodes() const { return nodes_; }
+  size_t position() const { return pos_; }  // one past the last record
+  size_t error_offset() const { return error_offset_; }
+  const std::string& error() const { return error_; }
+
+ private:
+  bool Fail(size_t offset, std::string what) {
+    error_offset_ = offset;
+    error_ = std::move(what);
+    return false;
+  }
+  bool Need(size_t n) {
+    if (pos_ + n > bytes_.size()) {
+      return Fail(pos_, "data ends inside a node record (file truncated?)");
+    }
+    return true;
+  }
+  bool TooDeep(size_t record, int depth) {
+    return Fail(record, "node at depth " + std::to_string(depth) +
+                            " has children (the tree depth is at most 16)");
+  }
+
+  bool WalkBinary(int depth) {
+    if (!Need(2)) return false;
+    const uint16_t bits = static_cast<uint16_t>(static_cast<unsigned char>(bytes_[pos_]) |
+                                                (static_cast<unsigned char>(bytes_[pos_ + 1]) << 8));
+    const size_t record = pos_;
+    pos_ += 2;
+    bool inner[8];
+    for (int i = 0; i < 8; ++i) {
+      const int code = (bits >> (2 * i)) & 3;
+      inner[i] = code == 3;
+      if (code != 0) ++nodes_;
+    }
+    for (int i = 0; i < 8; ++i) {
+      if (!inner[i]) continue;
+      if (depth + 1 >= kTreeDepth) return TooDeep(record, depth + 1);
+      if (!WalkBinary(depth + 1)) return false;
+    }
+    return true;
+  }
+
+  bool WalkFull(int depth) {
+    if (!Need(5)) return false;
+    float value;
+    std::memcpy(&value, bytes_.data() + pos_, sizeof(value));
+    if (!std::isfinite(value)) return Fail(pos_, "non-finite log-odds value");
+    const unsigned char children = static_cast<unsigned char>(bytes_[pos_ + 4]);
+    const size_t record = pos_;
+    pos_ += 5;
+    if (children != 0 && depth >= kTreeDepth) return TooDeep(record, depth);
+    for (int i = 0; i < 8; ++i) {
+      if (!(children & (1u << i))) continue;
+      ++nodes_;
+      if (!WalkFull(depth + 1)) return false;
+    }
+    return true;
+  }
+
+  const std::string& bytes_;
+  size_t pos_;
+  bool binary_;
+  size_t nodes_ = 0;
+  size_t error_offset_ = 0;
+  std::string error_;
+};
+
+// An input stream over bytes held elsewhere (no copy).
+class MemoryBuffer : public std::streambuf {
+ public:
+  MemoryBuffer(const char* data, size_t size) {
+    char* p = const_cast<char*>(data);  // only read
+    setg(p, p, p + size);
+  }
+};
+
+// The node at `p`, or nullptr when unknown, outside the key range or not
+// finite (quietly: OcTree::search(x, y, z) logs points out of range).
+const octomap::OcTreeNode* Find(const octomap::OcTree& tree, const Eigen::Vector3d& p) {
+  octomap::OcTreeKey key;
+  if (!p.allFinite() || !tree.coordToKeyChecked(p.x(), p.y(), p.z(), key)) return nullptr;
+  return tree.search(key);
+}
+
+// Sets the leaf at `key` (lazily: the caller updates the inner nodes).
+void SetLeaf(octomap::OcTree* tree, const octomap::OcTreeKey& key, Occupancy state) {
+  switch (state) {
+    case Occupancy::kOccupied:
+      tree->setNodeValue(key, tree->getClampingThresMaxLog(), /*lazy_eval=*/true);
+      break;
+    case Occupancy::kFree:
+      tree->setNodeValue(key, tree->getClampingThresMinLog(), /*lazy_eval=*/true);
+      break;
+    case Occupancy::kUnknown:
+      tree->deleteNode(key);
+      break;
+  }
+}
+
+Eigen::Vector3d KeyCentre(const octomap::OcTree& tree, const octomap::OcTreeKey& key) {
+  return Eigen::Vector3d(tree.keyToCoord(key[0]), tree.keyToCoord(key[1]),
+                         tree.keyToCoord(key[2]));
+}
+
 }  // namespace
 
 struct OccupancyMap::Impl {
   explicit Impl(double resolution) : tree(resolution) {}
   octomap::OcTree tree;
+  // Bounds(), computed on first use after a change of the tree (reset by
+  // every non-const method); the mutex because const queries may run on
+  // several threads at once.
+  std::mutex bounds_mutex;
+  std::optional<Eigen::AlignedBox3d> bounds;
 };
+
+const octomap::OcTree& OccupancyMapAccess::Octree(const OccupancyMap& map) {
+  return map.impl_->tree;
+}
 
 Status OccupancyOptions::Check() const {
   if (!(resolution > 0) || !std::isfinite(resolution)) {
@@ -257,43 +478,52 @@ OccupancyMap& OccupancyMap::operator=(OccupancyMap&&) noexcept = default;
 
 double OccupancyMap::resolution() const { return impl_->tree.getResolution(); }
 
+StatusOr<OccupancyMap> OccupancyMap::Create(double resolution) {
+  OccupancyOptions options;
+  options.resolution = resolution;
+  PERCEPT_RETURN_IF_ERROR(options.Check());
+  return OccupancyMap(options);
+}
+
 StatusOr<OccupancyMap> OccupancyMap::Read(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return NotFound(path + ": cannot open the OctoMap file");
-  std::string first;
-  std::getline(in, first);
-  in.seekg(0);
-  const bool is_bt = first.rfind("# Octomap OcTree binary file", 0) == 0;
-  const bool is_ot = first.rfind("# Octomap OcTree file", 0) == 0;
-  if (!is_bt && !is_ot) {
-    return ParseError(path + ": byte 0: expected '# Octomap OcTree binary file' (.bt) or "
-                      "'# Octomap OcTree file' (.ot), found '" + first.substr(0, 40) + "'");
-  }
-  OccupancyMap map;
-  if (is_bt) {
-    if (!map.impl_->tree.readBinary(in)) {
-      return ParseError(path + ": OctoMap could not read the binary tree (truncated or damaged?)");
+  PERCEPT_ASSIGN_OR_RETURN(const std::string bytes, ReadFile(path));
+  PERCEPT_ASSIGN_OR_RETURN(const TreeHeader header, ParseHeader(path, bytes));
+  // OctoMap's readers read no data for a header size of 0 (an empty tree).
+  const bool empty = header.has_size && header.size == 0;
+  DataWalker walker(bytes, header.data_offset, header.binary);
+  if (!empty) {
+    if (!walker.Walk()) return FileError(path, walker.error_offset(), walker.error());
+    if (header.has_size && header.size != walker.nodes()) {
+      return FileError(path, header.size_offset,
+                       "header says size " + std::to_string(header.size) +
+                           " nodes but the data holds " + std::to_string(walker.nodes()));
     }
-  } else {
-    std::unique_ptr<octomap::AbstractOcTree> tree(octomap::AbstractOcTree::read(in));
-    auto* octree = dynamic_cast<octomap::OcTree*>(tree.get());
-    if (octree == nullptr) {
-      return ParseError(path + ": OctoMap could not read it as an OcTree (truncated, damaged, or "
-                        "another tree type?)");
-    }
-    map.impl_ = std::make_unique<Impl>(octree->getResolution());
-    map.impl_->tree.swapContent(*octree);
-    map.impl_->tree.setProbHit(octree->getProbHit());
-    map.impl_->tree.setProbMiss(octree->getProbMiss());
-    map.impl_->tree.setClampingThresMin(octree->getClampingThresMin());
-    map.impl_->tree.setClampingThresMax(octree->getClampingThresMax());
   }
-  const octomap::OcTree& t = map.impl_->tree;
-  map.options_.resolution = t.getResolution();
-  map.options_.prob_hit = t.getProbHit();
-  map.options_.prob_miss = t.getProbMiss();
-  map.options_.clamping_min = t.getClampingThresMin();
-  map.options_.clamping_max = t.getClampingThresMax();
+  // The tree as OctoMap's readBinary / AbstractOcTree::read build it: a new
+  // tree of the header's resolution (default probabilities and clamping),
+  // then OctoMap's node reader on the checked records.
+  OccupancyOptions options;
+  options.resolution = header.resolution;
+  OccupancyMap map(options);
+  octomap::OcTree& tree = map.impl_->tree;
+  if (!empty) {
+    MemoryBuffer buffer(bytes.data() + header.data_offset,
+                        walker.position() - header.data_offset);
+    std::istream data(&buffer);
+    if (header.binary) {
+      tree.readBinaryData(data);
+    } else {
+      tree.readData(data);
+    }
+    if (!data || tree.size() != walker.nodes()) {
+      return FileError(path, header.data_offset, "OctoMap could not read the tree data");
+    }
+  }
+  map.options_.resolution = tree.getResolution();
+  map.options_.prob_hit = tree.getProbHit();
+  map.options_.prob_miss = tree.getProbMiss();
+  map.options_.clamping_min = tree.getClampingThresMin();
+  map.options_.clamping_max = tree.getClampingThresMax();
   return map;
 }
 
@@ -348,6 +578,7 @@ StatusOr<InsertStats> OccupancyMap::Insert(const std::vector<Scan>& scans) {
   const auto start = std::chrono::steady_clock::now();
   const int threads = ResolveThreads(options_.threads, 1u << 20);
   octomap::OcTree& tree = impl_->tree;
+  impl_->bounds.reset();
   auto apply = [&](const ScanUpdate& u) {
     for (Key k : u.free) tree.updateNode(Unpack(k), false, false);
     for (Key k : u.occupied) tree.updateNode(Unpack(k), true, false);
@@ -382,9 +613,49 @@ StatusOr<InsertStats> OccupancyMap::Insert(const std::vector<Scan>& scans) {
   return stats;
 }
 
-void OccupancyMap::Prune() { impl_->tree.prune(); }
+void OccupancyMap::SetBox(const Eigen::Vector3d& min, const Eigen::Vector3d& max,
+                          Occupancy state) {
+  octomap::OcTree& tree = impl_->tree;
+  octomap::OcTreeKey lo, hi;
+  if (!min.allFinite() || !max.allFinite() ||
+      !tree.coordToKeyChecked(min.x(), min.y(), min.z(), lo) ||
+      !tree.coordToKeyChecked(max.x(), max.y(), max.z(), hi)) {
+    return;
+  }
+  impl_->bounds.reset();
+  // A centre given by the caller may carry rounding: compare with a margin.
+  const double eps = 1e-3 * tree.getResolution();
+  for (unsigned x = lo[0]; x <= hi[0]; ++x) {
+    for (unsigned y = lo[1]; y <= hi[1]; ++y) {
+      for (unsigned z = lo[2]; z <= hi[2]; ++z) {
+        const octomap::OcTreeKey key(x, y, z);
+        const Eigen::Vector3d c = KeyCentre(tree, key);
+        if ((c.array() < min.array() - eps).any() || (c.array() > max.array() + eps).any()) {
+          continue;
+        }
+        SetLeaf(&tree, key, state);
+      }
+    }
+  }
+  tree.updateInnerOccupancy();
+}
+
+void OccupancyMap::SetVoxel(const Eigen::Vector3d& point, Occupancy state) {
+  octomap::OcTree& tree = impl_->tree;
+  octomap::OcTreeKey key;
+  if (!point.allFinite() || !tree.coordToKeyChecked(point.x(), point.y(), point.z(), key)) return;
+  impl_->bounds.reset();
+  SetLeaf(&tree, key, state);
+  tree.updateInnerOccupancy();
+}
+
+void OccupancyMap::Prune() {
+  impl_->bounds.reset();
+  impl_->tree.prune();
+}
 
 void OccupancyMap::ToMaxLikelihood() {
+  impl_->bounds.reset();
   impl_->tree.toMaxLikelihood();
   impl_->tree.prune();
 }
@@ -430,14 +701,65 @@ OccupancyStats OccupancyMap::Stats() const {
 }
 
 Occupancy OccupancyMap::At(const Eigen::Vector3d& p) const {
-  const octomap::OcTreeNode* node = impl_->tree.search(p.x(), p.y(), p.z());
+  const octomap::OcTreeNode* node = Find(impl_->tree, p);
   if (node == nullptr) return Occupancy::kUnknown;
   return impl_->tree.isNodeOccupied(node) ? Occupancy::kOccupied : Occupancy::kFree;
 }
 
 double OccupancyMap::Probability(const Eigen::Vector3d& p) const {
-  const octomap::OcTreeNode* node = impl_->tree.search(p.x(), p.y(), p.z());
+  const octomap::OcTreeNode* node = Find(impl_->tree, p);
   return node == nullptr ? -1.0 : node->getOccupancy();
+}
+
+Eigen::AlignedBox3d OccupancyMap::Bounds() const {
+  std::lock_guard<std::mutex> lock(impl_->bounds_mutex);
+  if (!impl_->bounds) {
+    const octomap::OcTree& tree = impl_->tree;
+    Eigen::AlignedBox3d box;  // empty
+    for (auto it = tree.begin_leafs(), end = tree.end_leafs(); it != end; ++it) {
+      const Eigen::Vector3d c(it.getX(), it.getY(), it.getZ());
+      const Eigen::Vector3d half = Eigen::Vector3d::Constant(0.5 * it.getSize());
+      box.extend(c - half);
+      box.extend(c + half);
+    }
+    impl_->bounds = box;
+  }
+  return *impl_->bounds;
+}
+
+bool OccupancyMap::IsFree(const Eigen::Vector3d& point, bool unknown_is_free) const {
+  if (!point.allFinite() || !Bounds().contains(point)) return false;
+  const Occupancy state = At(point);
+  return state == Occupancy::kFree || (unknown_is_free && state == Occupancy::kUnknown);
+}
+
+double OccupancyMap::DistanceToOccupied(const Eigen::Vector3d& point, double max_distance) const {
+  const double inf = std::numeric_limits<double>::infinity();
+  const octomap::OcTree& tree = impl_->tree;
+  octomap::OcTreeKey centre;
+  if (!point.allFinite() || !(max_distance >= 0.0) || !std::isfinite(max_distance) ||
+      !tree.coordToKeyChecked(point.x(), point.y(), point.z(), centre)) {
+    return inf;
+  }
+  // Every leaf centre within max_distance lies in this cube of keys around
+  // the point's own: (2 n + 1)^3 look-ups.
+  const int n =
+      static_cast<int>(std::ceil(std::min(max_distance / tree.getResolution(), 65536.0))) + 1;
+  double best = inf;
+  for (int dx = -n; dx <= n; ++dx) {
+    for (int dy = -n; dy <= n; ++dy) {
+      for (int dz = -n; dz <= n; ++dz) {
+        const int kx = centre[0] + dx, ky = centre[1] + dy, kz = centre[2] + dz;
+        if (kx < 0 || ky < 0 || kz < 0 || kx > 65535 || ky > 65535 || kz > 65535) continue;
+        const octomap::OcTreeKey key(kx, ky, kz);
+        const double d = (KeyCentre(tree, key) - point).norm();
+        if (d > max_distance || d >= best) continue;
+        const octomap::OcTreeNode* node = tree.search(key);
+        if (node != nullptr && tree.isNodeOccupied(node)) best = d;
+      }
+    }
+  }
+  return best;
 }
 
 bool OccupancyMap::CastRay(const Eigen::Vector3d& origin, const Eigen::Vector3d& direction,

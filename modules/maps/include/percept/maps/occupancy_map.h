@@ -17,7 +17,16 @@
 //
 // Files: `.bt` (OctoMap's compact binary: maximum-likelihood occupied / free
 // per node, no probabilities) and `.ot` (the full tree with log-odds), both
-// written atomically and read with OctoMap's own readers.
+// written atomically. Read checks a file's header and node records before
+// OctoMap's node readers (which trust their input) parse them, so that a
+// damaged file is an error naming the file and the byte offset, never a crash.
+//
+// Synthetic maps (tests, the scan simulator in simulator.h): Create an empty
+// map, then SetBox / SetVoxel.
+//
+// Thread safety: const methods may be called from several threads at once;
+// the non-const ones (Insert, SetBox, Prune, WriteBt, ...) may not run
+// concurrently with anything else on the same map.
 #pragma once
 
 #include <cstdint>
@@ -27,6 +36,7 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 
 #include "percept/core/status.h"
 #include "percept/maps/scans.h"
@@ -87,8 +97,20 @@ class OccupancyMap {
   OccupancyMap(OccupancyMap&&) noexcept;
   OccupancyMap& operator=(OccupancyMap&&) noexcept;
 
-  // Reads a .bt or .ot file (by its extension; .ot holds probabilities, .bt
-  // only states, read as the OctoMap reader does with hit/miss log-odds).
+  // An empty map (every voxel unknown) with leaf size `resolution` metres
+  // and the other options at their defaults. InvalidArgument unless
+  // resolution is finite and > 0. (The constructor takes any options
+  // unchecked; Insert checks them.)
+  static StatusOr<OccupancyMap> Create(double resolution);
+
+  // Reads a .bt or .ot file (by its first line, "# Octomap OcTree binary
+  // file" or "# Octomap OcTree file"; .ot holds log-odds, .bt only states,
+  // read as the OctoMap reader does, at the clamping thresholds). The header
+  // and the node records (structure, depth <= 16, the node count against the
+  // header's `size`, finite log-odds) are checked before OctoMap parses
+  // them. A .ot must hold an OcTree (not a ColorOcTree or other type).
+  // NotFound when the file is missing; otherwise ParseError
+  // "PATH: byte N: what is wrong".
   static StatusOr<OccupancyMap> Read(const std::string& path);
 
   // An upper bound on the bytes of the tree the scans would build (voxels
@@ -99,6 +121,15 @@ class OccupancyMap {
   // order. Refuses (FailedPrecondition, with the estimate) a run whose
   // estimate exceeds the memory bound, before inserting anything.
   StatusOr<InsertStats> Insert(const std::vector<Scan>& scans);
+
+  // Builders for synthetic maps: every leaf voxel whose centre lies in
+  // [min, max] (inclusive, per axis) becomes occupied / free (log-odds at the
+  // clamping threshold) or unknown (deleted), overwriting what was there.
+  // Nothing is set when a corner lies outside the map's key range (2^16
+  // leaves per axis, centred on the origin) or is not finite.
+  void SetBox(const Eigen::Vector3d& min, const Eigen::Vector3d& max, Occupancy state);
+  // The same for the one leaf voxel that contains `point`.
+  void SetVoxel(const Eigen::Vector3d& point, Occupancy state);
 
   // Merges children whose states are equal (lossless).
   void Prune();
@@ -117,12 +148,28 @@ class OccupancyMap {
   // height (blue low .. red high); free-only columns light grey, unknown white.
   Status WriteTopViewPng(const std::string& path) const;
 
+  // One pass over every node (leaf counts, sizes, metric bounds).
   OccupancyStats Stats() const;
   double resolution() const;
   const OccupancyOptions& options() const { return options_; }
 
   // Queries.
+  // The state of the voxel that contains `point` (kUnknown also for a point
+  // outside the key range or not finite).
   Occupancy At(const Eigen::Vector3d& point) const;
+  // Axis-aligned bounds of the known (free or occupied) voxels, their outer
+  // faces; empty (isEmpty()) for an empty map. Computed on first use after a
+  // change, then cached.
+  Eigen::AlignedBox3d Bounds() const;
+  // True when `point` lies inside Bounds() and its voxel is free (or
+  // unknown, when unknown_is_free).
+  bool IsFree(const Eigen::Vector3d& point, bool unknown_is_free = true) const;
+  // Distance from `point` to the nearest centre of an occupied voxel (at
+  // leaf resolution, so a pruned large node counts as its leaf voxels),
+  // searching up to `max_distance` metres; +infinity when there is none
+  // within it (or max_distance is negative or not finite, or `point` is not
+  // finite). Costs (2 max_distance / resolution + 3)^3 voxel look-ups.
+  double DistanceToOccupied(const Eigen::Vector3d& point, double max_distance) const;
   // Occupancy probability at `point`, or -1 when unknown.
   double Probability(const Eigen::Vector3d& point) const;
   // Casts a ray; true when it hits an occupied voxel within max_range (< 0:
@@ -139,6 +186,7 @@ class OccupancyMap {
 
  private:
   struct Impl;
+  friend struct OccupancyMapAccess;  // src/octree_access.h: the OcTree, for the module's sources
   OccupancyOptions options_;
   std::unique_ptr<Impl> impl_;
 };
