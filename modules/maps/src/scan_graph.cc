@@ -9,6 +9,7 @@
 #include <mutex>
 #include <set>
 #include <numeric>
+#include <optional>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Geometry>
@@ -19,6 +20,7 @@
 #include "percept/cloud/normals.h"
 #include "percept/cloud/registration.h"
 #include "percept/core/parallel.h"
+#include "percept/maps/mls_map.h"
 
 namespace percept::maps {
 namespace {
@@ -51,6 +53,7 @@ struct Level {
 struct PreparedScan {
   Level fine, coarse;
   Eigen::VectorXd descriptor;
+  std::optional<MlsMap> mls;  // matcher kMls: the scan's MLS map (sensor frame)
 };
 
 StatusOr<Level> MakeLevel(const PointSet& sensor_points, double voxel, int neighbors) {
@@ -161,6 +164,30 @@ ScanMatch MatchPrepared(const PreparedScan& source, const PreparedScan& target,
   return fine_better ? fine : direct;
 }
 
+// MLS map matching as the constraint source: the fitness and RMS of the
+// patch ICP, and its information matrix (same convention as ours).
+ScanMatch MatchMls(const MlsMap& source, const MlsMap& target, const Rigid3& init,
+                   double max_dist, int max_iterations) {
+  MlsMatchOptions mo;
+  mo.max_iterations = std::max(10, 2 * max_iterations);
+  mo.max_correspondence_distance = std::max(3 * max_dist, 4 * target.options().cell_size);
+  mo.min_fitness = 0;
+  mo.threads = 1;
+  ScanMatch m;
+  m.target_from_source = init;
+  StatusOr<MlsMatchResult> r = MatchMlsMaps(source, target, init, mo);
+  if (!r.ok()) return m;
+  m.target_from_source = r->transform;
+  m.information = r->information;
+  m.fitness = r->fitness;
+  m.rmse = r->rmse;
+  m.correspondences = r->class_correspondences[0] + r->class_correspondences[1] +
+                      r->class_correspondences[2];
+  m.iterations = r->iterations;
+  m.converged = r->converged;
+  return m;
+}
+
 Eigen::VectorXd Descriptor(const PointSet& points, double max_range, double z_lo, double z_hi) {
   constexpr int kRanges = 16, kHeights = 8;
   Eigen::VectorXd d = Eigen::VectorXd::Zero(kRanges + kHeights);
@@ -242,6 +269,7 @@ Status ScanGraphOptions::Check() const {
       !(odometry_rotation_sigma_deg_per_m >= 0) || !(min_sigma > 0)) {
     return InvalidArgument("scan_graph: odometry sigmas and min_sigma must be > 0");
   }
+  if (!(mls_cell_size > 0)) return InvalidArgument("scan_graph: mls_cell_size must be > 0");
   if (loop_min_separation < 1 || loop_descriptor_candidates < 0 || loop_proximity_candidates < 0) {
     return InvalidArgument(
         "scan_graph: loop_min_separation >= 1, loop_proximity_candidates and "
@@ -316,8 +344,12 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
   const double max_dist = o.max_correspondence_distance > 0 ? o.max_correspondence_distance : 4 * voxel;
   const double loop_dist = o.loop_max_distance > 0 ? o.loop_max_distance : 2 * max_dist;
   const double max_rmse = o.max_rmse > 0 ? o.max_rmse : max_dist / 5;
+  // (MLS matching's RMS is over patch planes of the cell size: only a given
+  // max_rmse applies to it.)
+  const bool rmse_check = o.matcher == ScanGraphOptions::Matcher::kIcp || o.max_rmse > 0;
   auto good = [&](const ScanMatch& m, double min_fitness) {
-    return m.fitness >= min_fitness && m.rmse <= max_rmse && m.information.allFinite();
+    return m.fitness >= min_fitness && (!rmse_check || m.rmse <= max_rmse) &&
+           m.information.allFinite() && m.correspondences >= 6;
   };
   auto information = [&](const ScanMatch& m) -> Matrix6d {
     const double scale = std::min(1.0, o.effective_correspondences /
@@ -343,7 +375,29 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
     return Status::Ok();
   }));
   if (cancelled()) return Cancelled("scan_graph: interrupted");
+  const bool use_mls = o.matcher == ScanGraphOptions::Matcher::kMls;
+  if (use_mls) {
+    MlsMapOptions mo;
+    mo.cell_size = o.mls_cell_size;
+    PERCEPT_RETURN_IF_ERROR(mo.Check());
+    PERCEPT_RETURN_IF_ERROR(ParallelFor(n, threads, [&](size_t k, int) -> Status {
+      MlsMap map(mo);
+      PERCEPT_RETURN_IF_ERROR(map.Insert(scans[k].points, Eigen::Vector3d::Zero()));
+      map.Classify();
+      prepared[k].mls = std::move(map);
+      return Status::Ok();
+    }));
+  }
   report("prepare", n, n);
+  // The constraint source: our ICP, or MLS map matching (no odometry prior).
+  auto match = [&](size_t source, size_t target, const Rigid3& init, double dist,
+                   const std::pair<Rigid3, Matrix6d>* prior) {
+    if (use_mls) {
+      return MatchMls(*prepared[source].mls, *prepared[target].mls, init, dist, o.max_iterations);
+    }
+    return MatchPrepared(prepared[source], prepared[target], init, dist, o.max_iterations,
+                         o.min_sigma, prior);
+  };
 
   // 2. Sequential matches (independent given the odometry: in parallel).
   const auto match_start = Clock::now();
@@ -357,8 +411,7 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
     if (use_prior) {
       prior = {odometry_motion(k), o.odometry_weight * OdometryInformation(odometry_motion(k), o)};
     }
-    return MatchPrepared(prepared[k], prepared[k - 1], init, max_dist, o.max_iterations,
-                         o.min_sigma, use_prior ? &prior : nullptr);
+    return match(k, k - 1, init, max_dist, use_prior ? &prior : nullptr);
   };
   if (has_guess) {
     std::atomic<size_t> done{0};
@@ -510,8 +563,7 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
             graph.vertices[i].world_from_node.Inverse() * graph.vertices[j].world_from_node;
         ScanMatch m;
         if (cand.source == "proximity") {
-          m = MatchPrepared(prepared[j], prepared[i], estimate, loop_dist, o.max_iterations,
-                            o.min_sigma, nullptr);
+          m = match(j, i, estimate, loop_dist, nullptr);
         }
         if (cand.source == "descriptor" || (has_odometry && !good(m, o.loop_min_fitness))) {
           cloud::GlobalOptions g;
@@ -526,8 +578,7 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
             const Eigen::Matrix4d t = gr->transformation;
             Rigid3 init(Eigen::Quaterniond(Eigen::Matrix3d(t.topLeftCorner<3, 3>())).normalized(),
                         t.topRightCorner<3, 1>());
-            ScanMatch mg = MatchPrepared(prepared[j], prepared[i], init, loop_dist,
-                                         o.max_iterations, o.min_sigma, nullptr);
+            ScanMatch mg = match(j, i, init, loop_dist, nullptr);
             if (good(mg, o.loop_min_fitness) || mg.fitness > m.fitness) m = mg;
           }
         }
@@ -544,8 +595,7 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
         // Judged at the sequential distance, where a partial overlap cannot
         // hide behind far correspondences.
         if (m.correspondences >= 6) {
-          m = MatchPrepared(prepared[j], prepared[i], m.target_from_source, max_dist,
-                            o.max_iterations, o.min_sigma, nullptr);
+          m = match(j, i, m.target_from_source, max_dist, nullptr);
           rep.fitness = m.fitness;
           rep.rmse = m.rmse;
           rep.measurement = m.target_from_source;

@@ -142,6 +142,9 @@ Status Run(pipeline::StageContext& ctx) {
     }
   } else {
     maps::ScanGraphOptions o;
+    o.matcher = p["matcher"] == "mls" ? maps::ScanGraphOptions::Matcher::kMls
+                                      : maps::ScanGraphOptions::Matcher::kIcp;
+    o.mls_cell_size = p["mls_cell_size"];
     o.voxel = p["voxel"];
     o.max_correspondence_distance = p["max_distance"];
     o.max_iterations = static_cast<int>(p["max_iterations"]);
@@ -316,6 +319,10 @@ pipeline::StageDef ScanGraphStage() {
           .Doc("false: take the input poses as they are (maps only, as graph2tree does)"),
       ParamSpec::Enum("pose_role", "odometry", {"odometry", "initial_guess"})
           .Doc("input poses are odometry (a prior and fallback edges) or only a start"),
+      ParamSpec::Enum("matcher", "icp", {"icp", "mls"})
+          .Doc("constraint source: point-to-plane ICP, or MLS map matching (ground vehicles)"),
+      ParamSpec::Double("mls_cell_size", 0.2).Range(1e-3, 100).Doc(
+          "MLS cell size in metres (matcher: mls)"),
       ParamSpec::Double("voxel", 0).Range(0, 1e3).Doc(
           "matching voxel in metres; 0: 1/100 of the median scan extent"),
       ParamSpec::Double("max_distance", 0).Range(0, 1e3).Doc(
@@ -332,7 +339,7 @@ pipeline::StageDef ScanGraphStage() {
           "loop candidates within this distance (metres); 0: 10 x the median step"),
       ParamSpec::Int("loop_min_separation", 10).Range(1, 1000000).Doc(
           "loop candidates are at least this many scans apart"),
-      ParamSpec::Int("loop_proximity_candidates", 1).Range(0, 1000).Doc(
+      ParamSpec::Int("loop_proximity_candidates", 3).Range(0, 1000).Doc(
           "per scan, the closest earlier scans within loop_radius tried"),
       ParamSpec::Int("loop_descriptor_candidates", 2).Range(0, 1000).Doc(
           "per scan, earlier scans with the closest global descriptor tried (FPFH + ICP)"),

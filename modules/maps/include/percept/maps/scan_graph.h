@@ -51,6 +51,14 @@
 namespace percept::maps {
 
 struct ScanGraphOptions {
+  // The constraint source. kIcp: our point-to-plane ICP (with the odometry
+  // prior). kMls: MLS map matching (Triebel et al.): each scan becomes an MLS
+  // map in its sensor frame (z up: a ground vehicle's scans), matched by
+  // patch ICP over the vertical, traversable and non-traversable classes (no
+  // odometry prior; the odometry only seeds it).
+  enum class Matcher { kIcp, kMls };
+  Matcher matcher = Matcher::kIcp;
+  double mls_cell_size = 0.2;  // metres, kMls
   // Downsampling voxel for matching (metres); 0: 1/100 of the median scan
   // extent (bounding-box diagonal).
   double voxel = 0;
@@ -81,7 +89,7 @@ struct ScanGraphOptions {
   bool loop_closure = true;
   double loop_radius = 0;         // metres; 0: 10 * the median step length
   int loop_min_separation = 10;   // in scans
-  int loop_proximity_candidates = 1;   // per scan: the closest ones within loop_radius
+  int loop_proximity_candidates = 3;   // per scan: the closest ones within loop_radius
   int loop_descriptor_candidates = 2;  // per scan; 0: proximity only
   double loop_min_fitness = 0.5;
   double loop_max_distance = 0;   // loop ICP correspondence distance; 0: 2x the sequential one
