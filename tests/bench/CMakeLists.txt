@@ -29,3 +29,8 @@ if(dlib_FOUND)
   target_link_libraries(landmarks_bench PRIVATE percept_recognition2d percept_core
     opencv_core opencv_imgproc opencv_imgcodecs dlib::dlib)
 endif()
+
+# maps.sh: percept's occupancy insertion against OctoMap's graph2tree on a
+# simulated scan graph of geb079, and scan_graph's time per scan pair.
+add_executable(maps_bench EXCLUDE_FROM_ALL maps_bench.cc)
+target_link_libraries(maps_bench PRIVATE percept_maps percept_core)

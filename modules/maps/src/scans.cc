@@ -36,18 +36,15 @@ bool IsCloudFile(const fs::path& p) {
 // that a damaged file is refused with a byte offset before OctoMap reads it
 // (OctoMap's reader trusts the counts it finds).
 Status CheckGraphLayout(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return NotFound(path + ": cannot open the scan graph");
-  in.seekg(0, std::ios::end);
-  const uint64_t size = static_cast<uint64_t>(in.tellg());
-  in.seekg(0);
+  PERCEPT_ASSIGN_OR_RETURN(const std::string data, ReadFile(path));
+  const uint64_t size = data.size();
   uint64_t offset = 0;
   auto read_u32 = [&](uint32_t* v, const char* what) -> Status {
     if (offset + 4 > size) {
       return ParseError(path + ": byte " + std::to_string(offset) + ": file ends where " + what +
                         " was expected (a truncated .graph?)");
     }
-    in.read(reinterpret_cast<char*>(v), 4);
+    std::memcpy(v, data.data() + offset, 4);
     offset += 4;
     return Status::Ok();
   };
@@ -58,7 +55,6 @@ Status CheckGraphLayout(const std::string& path) {
                         std::to_string(size - offset) + " left)");
     }
     offset += bytes;
-    in.seekg(static_cast<std::streamoff>(offset));
     return Status::Ok();
   };
   auto vector_block = [&](uint32_t expected_count, const char* what) -> Status {
