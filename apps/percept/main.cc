@@ -416,7 +416,10 @@ int main(int argc, char** argv) {
                   "folder for poses.txt, graph.g2o, merged.ply and one folder per map")
       ->required();
   map->add_option("--resolution", map_args.resolution, "map resolution in metres")
-      ->check(CLI::PositiveNumber);
+      ->check(CLI::Range(1e-4, 100.0));
+  map->add_option("--max-range", map_args.max_range,
+                  "occupancy map: rays are cut at this range in metres (-1: unlimited)")
+      ->check(CLI::Range(-1.0, 1e6));
   map->add_option("--maps", map_args.maps, "maps to build: occupancy,elevation,mls");
   map->add_option("--ground-truth", map_args.ground_truth,
                   "ground-truth pose file: reports the ATE and RPE");

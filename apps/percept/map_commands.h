@@ -16,6 +16,7 @@ struct MapArgs {
   std::string graph;         // OctoMap .graph
   std::string out;           // folder; required
   double resolution = 0.1;   // occupancy (and elevation / MLS cell) size, metres
+  double max_range = -1;     // occupancy: rays cut at this range; < 0 unlimited
   std::string maps = "occupancy";  // comma-separated: occupancy, elevation, mls
   std::string ground_truth;  // optional pose file
   std::string units = "m";

@@ -137,30 +137,10 @@ const ElevationCell* ElevationMap::Cell(const CellIndex& c) const {
   return it == cells_.end() ? nullptr : &it->second;
 }
 
-std::vector<CellIndex> ElevationMap::Cells() const {
-  std::vector<CellIndex> out;
-  out.reserve(cells_.size());
-  for (const auto& kv : cells_) out.push_back(internal::UnpackCell(kv.first));
-  std::sort(out.begin(), out.end(), [](const CellIndex& a, const CellIndex& b) {
-    return a.y != b.y ? a.y < b.y : a.x < b.x;
-  });
-  return out;
-}
+std::vector<CellIndex> ElevationMap::Cells() const { return internal::SortedCells(cells_); }
 
 bool ElevationMap::Bounds(CellIndex* lo, CellIndex* hi) const {
-  if (cells_.empty()) return false;
-  CellIndex l{std::numeric_limits<int32_t>::max(), std::numeric_limits<int32_t>::max()};
-  CellIndex h{std::numeric_limits<int32_t>::min(), std::numeric_limits<int32_t>::min()};
-  for (const auto& kv : cells_) {
-    const CellIndex c = internal::UnpackCell(kv.first);
-    l.x = std::min(l.x, c.x);
-    l.y = std::min(l.y, c.y);
-    h.x = std::max(h.x, c.x);
-    h.y = std::max(h.y, c.y);
-  }
-  *lo = l;
-  *hi = h;
-  return true;
+  return internal::CellBounds(cells_, lo, hi);
 }
 
 double ElevationMap::MaxStep(const CellIndex& c, bool extended) const {
@@ -202,15 +182,11 @@ Status ElevationMap::WritePng(const std::string& path,
   if (!Bounds(&lo, &hi)) {
     return internal::WriteBgrPng(path, 1, 1, std::vector<uint8_t>(3, 40));
   }
-  const int64_t wc = static_cast<int64_t>(hi.x) - lo.x + 1;
-  const int64_t hc = static_cast<int64_t>(hi.y) - lo.y + 1;
+  PERCEPT_ASSIGN_OR_RETURN(internal::TopView view,
+                           internal::MakeTopView(path, lo, hi, options.pixels_per_cell));
   const int64_t ppc = options.pixels_per_cell;
-  if (wc * ppc > (1 << 15) || hc * ppc > (1 << 15)) {
-    return InvalidArgument(path + ": the map spans " + std::to_string(wc) + "x" +
-                           std::to_string(hc) + " cells, too many for a PNG top view");
-  }
-  const int w = static_cast<int>(wc * ppc), h = static_cast<int>(hc * ppc);
-  std::vector<uint8_t> img(static_cast<size_t>(w) * h * 3, 40);
+  const int w = view.width, h = view.height;
+  std::vector<uint8_t>& img = view.bgr;
   double zmin = std::numeric_limits<double>::infinity(), zmax = -zmin;
   for (const auto& kv : cells_) {
     const double z = Height(kv.second, options.extended);

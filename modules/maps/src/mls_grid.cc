@@ -138,6 +138,22 @@ void RampColour(double t, uint8_t bgr[3]) {
   }
 }
 
+StatusOr<TopView> MakeTopView(const std::string& path, const CellIndex& lo, const CellIndex& hi,
+                              int pixels_per_cell) {
+  const int64_t wc = static_cast<int64_t>(hi.x) - lo.x + 1;
+  const int64_t hc = static_cast<int64_t>(hi.y) - lo.y + 1;
+  const int64_t ppc = pixels_per_cell;
+  if (wc * ppc > (1 << 15) || hc * ppc > (1 << 15)) {
+    return InvalidArgument(path + ": the map spans " + std::to_string(wc) + "x" +
+                           std::to_string(hc) + " cells, too many for a PNG top view");
+  }
+  TopView view;
+  view.width = static_cast<int>(wc * ppc);
+  view.height = static_cast<int>(hc * ppc);
+  view.bgr.assign(static_cast<size_t>(view.width) * view.height * 3, 40);
+  return view;
+}
+
 Status WriteBgrPng(const std::string& path, int width, int height,
                    const std::vector<uint8_t>& bgr) {
   if (width <= 0 || height <= 0 || bgr.size() != static_cast<size_t>(width) * height * 3) {

@@ -2,7 +2,9 @@
 // points into cells (sorted by z within a cell), colours and PNG encoding.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -24,6 +26,45 @@ inline CellIndex UnpackCell(uint64_t key) {
   return CellIndex{static_cast<int32_t>(static_cast<uint32_t>(key >> 32)),
                    static_cast<int32_t>(static_cast<uint32_t>(key & 0xffffffffu))};
 }
+
+// The keys of a cell map (PackCell -> anything) as cells sorted by (y, x).
+template <class CellMap>
+std::vector<CellIndex> SortedCells(const CellMap& cells) {
+  std::vector<CellIndex> out;
+  out.reserve(cells.size());
+  for (const auto& kv : cells) out.push_back(UnpackCell(kv.first));
+  std::sort(out.begin(), out.end(), [](const CellIndex& a, const CellIndex& b) {
+    return a.y != b.y ? a.y < b.y : a.x < b.x;
+  });
+  return out;
+}
+
+// The bounding cells of a cell map; false when it is empty.
+template <class CellMap>
+bool CellBounds(const CellMap& cells, CellIndex* lo, CellIndex* hi) {
+  if (cells.empty()) return false;
+  CellIndex l{std::numeric_limits<int32_t>::max(), std::numeric_limits<int32_t>::max()};
+  CellIndex h{std::numeric_limits<int32_t>::min(), std::numeric_limits<int32_t>::min()};
+  for (const auto& kv : cells) {
+    const CellIndex c = UnpackCell(kv.first);
+    l.x = std::min(l.x, c.x);
+    l.y = std::min(l.y, c.y);
+    h.x = std::max(h.x, c.x);
+    h.y = std::max(h.y, c.y);
+  }
+  *lo = l;
+  *hi = h;
+  return true;
+}
+
+// A top-view image of the cells lo..hi, `pixels_per_cell` on a side, dark
+// grey: the size checks both maps' WritePng share.
+struct TopView {
+  int width = 0, height = 0;
+  std::vector<uint8_t> bgr;
+};
+StatusOr<TopView> MakeTopView(const std::string& path, const CellIndex& lo, const CellIndex& hi,
+                              int pixels_per_cell);
 
 struct BinnedPoint {
   double x, y, z;

@@ -209,15 +209,11 @@ Status MlsMap::WritePng(const std::string& path, const MlsPngOptions& options) c
   }
   CellIndex lo, hi;
   if (!Bounds(&lo, &hi)) return internal::WriteBgrPng(path, 1, 1, std::vector<uint8_t>(3, 40));
-  const int64_t wc = static_cast<int64_t>(hi.x) - lo.x + 1;
-  const int64_t hc = static_cast<int64_t>(hi.y) - lo.y + 1;
+  PERCEPT_ASSIGN_OR_RETURN(internal::TopView view,
+                           internal::MakeTopView(path, lo, hi, options.pixels_per_cell));
   const int64_t ppc = options.pixels_per_cell;
-  if (wc * ppc > (1 << 15) || hc * ppc > (1 << 15)) {
-    return InvalidArgument(path + ": the map spans " + std::to_string(wc) + "x" +
-                           std::to_string(hc) + " cells, too many for a PNG top view");
-  }
-  const int w = static_cast<int>(wc * ppc), h = static_cast<int>(hc * ppc);
-  std::vector<uint8_t> img(static_cast<size_t>(w) * h * 3, 40);
+  const int w = view.width, h = view.height;
+  std::vector<uint8_t>& img = view.bgr;
   auto chosen = [&](const std::vector<MlsPatch>& ps) -> const MlsPatch& {
     return options.lowest_level ? ps.front() : ps.back();
   };

@@ -284,30 +284,10 @@ const std::vector<MlsPatch>* MlsMap::Patches(const CellIndex& c) const {
   return it == cells_.end() ? nullptr : &it->second;
 }
 
-std::vector<CellIndex> MlsMap::Cells() const {
-  std::vector<CellIndex> out;
-  out.reserve(cells_.size());
-  for (const auto& kv : cells_) out.push_back(internal::UnpackCell(kv.first));
-  std::sort(out.begin(), out.end(), [](const CellIndex& a, const CellIndex& b) {
-    return a.y != b.y ? a.y < b.y : a.x < b.x;
-  });
-  return out;
-}
+std::vector<CellIndex> MlsMap::Cells() const { return internal::SortedCells(cells_); }
 
 bool MlsMap::Bounds(CellIndex* lo, CellIndex* hi) const {
-  if (cells_.empty()) return false;
-  CellIndex l{std::numeric_limits<int32_t>::max(), std::numeric_limits<int32_t>::max()};
-  CellIndex h{std::numeric_limits<int32_t>::min(), std::numeric_limits<int32_t>::min()};
-  for (const auto& kv : cells_) {
-    const CellIndex c = internal::UnpackCell(kv.first);
-    l.x = std::min(l.x, c.x);
-    l.y = std::min(l.y, c.y);
-    h.x = std::max(h.x, c.x);
-    h.y = std::max(h.y, c.y);
-  }
-  *lo = l;
-  *hi = h;
-  return true;
+  return internal::CellBounds(cells_, lo, hi);
 }
 
 void MlsMap::SetPatches(const CellIndex& c, std::vector<MlsPatch> patches) {

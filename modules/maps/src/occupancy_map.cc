@@ -108,15 +108,6 @@ class KeySet {
   size_t size_ = 0;
 };
 
-octomath::Pose6D OctomapPose(const Rigid3& pose) {
-  const Eigen::Quaterniond& q = pose.rotation;
-  return octomath::Pose6D(
-      octomath::Vector3(static_cast<float>(pose.translation.x()),
-                        static_cast<float>(pose.translation.y()),
-                        static_cast<float>(pose.translation.z())),
-      octomath::Quaternion(static_cast<float>(q.w()), static_cast<float>(q.x()),
-                           static_cast<float>(q.y()), static_cast<float>(q.z())));
-}
 
 // The per-scan update: free and occupied voxels, disjoint, in Morton order.
 struct ScanUpdate {
@@ -144,7 +135,7 @@ ScanUpdate ComputeUpdate(const octomap::OcTree& tree, const Scan& scan, double m
     const Eigen::Vector3d p = scan.points.positions.col(i) + scan.points.origin;
     cloud.push_back(static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()));
   }
-  const octomath::Pose6D frame = OctomapPose(scan.world_from_sensor);
+  const octomath::Pose6D frame = ToOctomapPose(scan.world_from_sensor);
   const octomap::point3d sensor_local = frame.inv().transform(frame.trans());
   cloud.transform(frame);
   const octomap::point3d origin = frame.transform(sensor_local);
@@ -560,21 +551,27 @@ uint64_t OccupancyMap::EstimateBytes(const std::vector<Scan>& scans,
   return static_cast<uint64_t>(voxels * (16.0 + 0.25 * (16.0 + 64.0)));
 }
 
+StatusOr<uint64_t> OccupancyMap::CheckMemory(const std::vector<Scan>& scans,
+                                              const OccupancyOptions& options) {
+  const uint64_t estimate = EstimateBytes(scans, options);
+  const uint64_t limit =
+      options.max_memory_bytes > 0 ? options.max_memory_bytes : AvailableMemory() / 10 * 8;
+  if (estimate > limit) {
+    return FailedPrecondition(
+        "occupancy: the map would need about " + Gigabytes(estimate) + " at " +
+        std::to_string(options.resolution) + " m resolution, more than the " + Gigabytes(limit) +
+        " allowed (80% of the memory available): choose a coarser resolution or a max_range");
+  }
+  return estimate;
+}
+
 StatusOr<InsertStats> OccupancyMap::Insert(const std::vector<Scan>& scans) {
   PERCEPT_RETURN_IF_ERROR(options_.Check());
   for (const Scan& s : scans) {
     if (!s.has_pose) return InvalidArgument("occupancy: scan '" + s.name + "' has no pose");
   }
   InsertStats stats;
-  stats.estimated_bytes = EstimateBytes(scans, options_);
-  const uint64_t limit =
-      options_.max_memory_bytes > 0 ? options_.max_memory_bytes : AvailableMemory() / 10 * 8;
-  if (stats.estimated_bytes > limit) {
-    return FailedPrecondition(
-        "occupancy: the map would need about " + Gigabytes(stats.estimated_bytes) + " at " +
-        std::to_string(options_.resolution) + " m resolution, more than the " + Gigabytes(limit) +
-        " allowed (80% of the memory available): choose a coarser resolution or a max_range");
-  }
+  PERCEPT_ASSIGN_OR_RETURN(stats.estimated_bytes, CheckMemory(scans, options_));
   const auto start = std::chrono::steady_clock::now();
   const int threads = ResolveThreads(options_.threads, 1u << 20);
   octomap::OcTree& tree = impl_->tree;

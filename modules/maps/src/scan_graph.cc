@@ -426,7 +426,15 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
     for (size_t k = 1; k < n; ++k) {
       if (cancelled()) return Cancelled("scan_graph: interrupted");
       seq[k] = sequential(k, velocity);
-      if (seq[k].fitness >= o.min_fitness) velocity = seq[k].target_from_source;
+      // A turn in place breaks the constant-velocity guess: try standing still.
+      const bool moving = !velocity.translation.isZero() ||
+                          velocity.rotation.angularDistance(Eigen::Quaterniond::Identity()) > 0;
+      if (!good(seq[k], o.min_fitness) && moving) {
+        ScanMatch still = sequential(k, Rigid3());
+        if (good(still, o.min_fitness) || still.fitness > seq[k].fitness) seq[k] = still;
+      }
+      // Only an accepted match seeds the next one.
+      velocity = good(seq[k], o.min_fitness) ? seq[k].target_from_source : Rigid3();
       report("sequential", k, n - 1);
     }
   }

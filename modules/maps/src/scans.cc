@@ -12,6 +12,7 @@
 
 #include <octomap/ScanGraph.h>
 
+#include "octree_access.h"
 #include "percept/core/atomic_file.h"
 #include "percept/core/strings.h"
 
@@ -102,15 +103,6 @@ Status CheckGraphLayout(const std::string& path) {
   return Status::Ok();
 }
 
-octomath::Pose6D ToOctomap(const Rigid3& pose) {
-  const Eigen::Quaterniond& q = pose.rotation;
-  return octomath::Pose6D(
-      octomath::Vector3(static_cast<float>(pose.translation.x()),
-                        static_cast<float>(pose.translation.y()),
-                        static_cast<float>(pose.translation.z())),
-      octomath::Quaternion(static_cast<float>(q.w()), static_cast<float>(q.x()),
-                           static_cast<float>(q.y()), static_cast<float>(q.z())));
-}
 
 }  // namespace
 
@@ -213,7 +205,7 @@ StatusOr<std::vector<Scan>> ReadScanFolder(const std::string& dir,
   if (ec) return IoError(dir + ": " + ec.message());
   std::sort(files.begin(), files.end());
   if (files.empty()) {
-    return InvalidArgument(dir + ": no scans (expected .ply, .pcd, .xyz or .txt files)");
+    return FailedPrecondition(dir + ": no scans (expected .ply, .pcd, .xyz or .txt files)");
   }
   std::vector<Scan> scans;
   std::map<std::string, size_t> index;
@@ -222,11 +214,11 @@ StatusOr<std::vector<Scan>> ReadScanFolder(const std::string& dir,
     read.units = options.units;
     read.local_origin_threshold = INFINITY;  // sensor frames are small
     PERCEPT_ASSIGN_OR_RETURN(PointSet points, cloud::ReadCloud(file.string(), read));
-    if (points.empty()) return InvalidArgument(file.string() + ": the scan has no points");
+    if (points.empty()) return FailedPrecondition(file.string() + ": the scan has no points");
     Scan scan;
     scan.name = file.stem().string();
     if (!index.emplace(scan.name, scans.size()).second) {
-      return InvalidArgument(file.string() + ": a second scan named '" + scan.name +
+      return FailedPrecondition(file.string() + ": a second scan named '" + scan.name +
                              "' (file names must differ by more than the extension)");
     }
     scan.points = std::move(points);
@@ -238,7 +230,7 @@ StatusOr<std::vector<Scan>> ReadScanFolder(const std::string& dir,
     auto it = index.find(p.name);
     if (it == index.end()) it = index.find(Stem(p.name));
     if (it == index.end()) {
-      return InvalidArgument(options.pose_file + ": pose for '" + p.name + "', which is not a scan of " +
+      return FailedPrecondition(options.pose_file + ": pose for '" + p.name + "', which is not a scan of " +
                              dir);
     }
     scans[it->second].world_from_sensor = p.world_from_sensor;
@@ -246,7 +238,7 @@ StatusOr<std::vector<Scan>> ReadScanFolder(const std::string& dir,
   }
   for (const Scan& s : scans) {
     if (!s.has_pose) {
-      return InvalidArgument(options.pose_file + ": " + std::to_string(poses.size()) +
+      return FailedPrecondition(options.pose_file + ": " + std::to_string(poses.size()) +
                              " poses for " + std::to_string(scans.size()) + " scans: none for '" +
                              s.name + "'");
     }
@@ -281,7 +273,7 @@ StatusOr<std::vector<Scan>> ReadScanGraph(const std::string& path) {
     scan.has_pose = true;
     scans.push_back(std::move(scan));
   }
-  if (scans.empty()) return InvalidArgument(path + ": the scan graph has no nodes");
+  if (scans.empty()) return FailedPrecondition(path + ": the scan graph has no nodes");
   return scans;
 }
 
@@ -296,11 +288,11 @@ Status WriteScanGraph(const std::string& path, const std::vector<Scan>& scans) {
       cloud->push_back(static_cast<float>(p.x()), static_cast<float>(p.y()),
                        static_cast<float>(p.z()));
     }
-    nodes.push_back(graph.addNode(cloud, ToOctomap(s.world_from_sensor)));
+    nodes.push_back(graph.addNode(cloud, ToOctomapPose(s.world_from_sensor)));
   }
   for (size_t i = 1; i < nodes.size(); ++i) {
     const Rigid3 rel = scans[i - 1].world_from_sensor.Inverse() * scans[i].world_from_sensor;
-    graph.addEdge(nodes[i - 1], nodes[i], ToOctomap(rel));
+    graph.addEdge(nodes[i - 1], nodes[i], ToOctomapPose(rel));
   }
   std::ostringstream out(std::ios::binary);
   graph.writeBinary(out);
@@ -332,7 +324,7 @@ Status CheckScanUnits(const std::vector<Scan>& scans, double max_ratio) {
                     "scan '%s' spans %.4g while the median scan spans %.4g (%.0fx): is it in "
                     "other units (`units`)?",
                     scans[k].name.c_str(), extents[k], median, ratio);
-      return InvalidArgument(buf);
+      return FailedPrecondition(buf);
     }
   }
   return Status::Ok();

@@ -12,6 +12,7 @@
 #include "percept/cloud/io.h"
 #include "percept/core/atomic_file.h"
 #include "percept/core/progress.h"
+#include "percept/maps/occupancy_map.h"
 #include "percept/maps/scan_graph.h"
 #include "percept/maps/trajectory.h"
 
@@ -111,6 +112,14 @@ Status Run(pipeline::StageContext& ctx) {
   }
   PERCEPT_RETURN_IF_ERROR(maps::CheckScanUnits(scans));
   const bool has_poses = scans.front().has_pose;
+  // A map resolution too fine for the memory is refused now, not after the
+  // matching (with the input poses, or none: the same extent per scan).
+  if (p["check_map_resolution"].get<double>() > 0) {
+    maps::OccupancyOptions oo;
+    oo.resolution = p["check_map_resolution"];
+    oo.max_range = p["check_map_max_range"];
+    PERCEPT_RETURN_IF_ERROR(maps::OccupancyMap::CheckMemory(scans, oo).status());
+  }
   auto& m = ctx.metrics();
   m["scans"] = scans.size();
   size_t points = 0;
@@ -347,6 +356,11 @@ pipeline::StageDef ScanGraphStage() {
           "loop closures below this inlier fraction are refused"),
       ParamSpec::Enum("robustness", "switchable", {"switchable", "cauchy", "huber", "none"})
           .Doc("what keeps a wrong loop closure from bending the map"),
+      ParamSpec::Double("check_map_resolution", 0).Range(0, 100).Doc(
+          "refuse at once when an occupancy map at this resolution (metres) would not fit the "
+          "memory; 0: no check"),
+      ParamSpec::Double("check_map_max_range", -1).Range(-1, 1e6).Doc(
+          "the max_range of that occupancy map (-1: unlimited)"),
       ParamSpec::Double("merge_voxel", 0).Range(0, 1e3).Doc(
           "voxel of merged.ply in metres; 0: the matching voxel"),
   };

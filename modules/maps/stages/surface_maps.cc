@@ -23,7 +23,7 @@ using pipeline::ParamSpec;
 // Parameters both maps share.
 std::vector<ParamSpec> SurfaceParams() {
   return {
-      ParamSpec::Double("cell_size", 0.2).Range(1e-3, 100).Doc("cell edge in metres"),
+      ParamSpec::Double("cell_size", 0.2).Range(1e-4, 100).Doc("cell edge in metres"),
       ParamSpec::Double("gap", 2.0).Range(1e-3, 1e3).Doc(
           "vertical gap (metres; a vehicle's height) that separates two levels"),
       ParamSpec::Double("max_step", 0.3).Range(1e-4, 1e3).Doc(

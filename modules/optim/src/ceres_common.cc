@@ -90,25 +90,6 @@ ceres::CallbackReturnType ProgressCallback::operator()(
   return ceres::SOLVER_CONTINUE;
 }
 
-ceres::Solver::Options MakeSolverOptions(const BundleAdjustmentOptions& options,
-                                         const SolverChoice& choice,
-                                         int num_threads,
-                                         ProgressCallback* callback) {
-  ceres::Solver::Options o;
-  o.linear_solver_type = choice.linear_solver;
-  o.sparse_linear_algebra_library_type = choice.sparse_library;
-  o.preconditioner_type = choice.preconditioner;
-  o.max_num_iterations = options.max_iterations;
-  o.function_tolerance = options.function_tolerance;
-  o.gradient_tolerance = options.gradient_tolerance;
-  o.parameter_tolerance = options.parameter_tolerance;
-  o.num_threads = num_threads;
-  o.minimizer_progress_to_stdout = false;
-  o.logging_type = ceres::SILENT;
-  if (callback != nullptr) o.callbacks.push_back(callback);
-  return o;
-}
-
 void FillReport(const ceres::Solver::Summary& summary, BundleAdjustmentReport* report) {
   report->success = summary.IsSolutionUsable();
   report->termination = summary.message;

@@ -45,12 +45,27 @@ class ProgressCallback : public ceres::IterationCallback {
   bool was_cancelled_ = false;
 };
 
-// Solver options from ours (tolerances, iterations, threads, linear solver);
-// `callback` must outlive the solve.
-ceres::Solver::Options MakeSolverOptions(const BundleAdjustmentOptions& options,
-                                         const SolverChoice& choice,
-                                         int num_threads,
-                                         ProgressCallback* callback);
+// Solver options from ours (tolerances, iterations, threads, linear solver):
+// `options` is any of our option structs with max_iterations and the
+// function / gradient / parameter tolerances (bundle adjustment, pose
+// graphs). `callback` must outlive the solve.
+template <class Options>
+ceres::Solver::Options MakeSolverOptions(const Options& options, const SolverChoice& choice,
+                                         int num_threads, ProgressCallback* callback) {
+  ceres::Solver::Options o;
+  o.linear_solver_type = choice.linear_solver;
+  o.sparse_linear_algebra_library_type = choice.sparse_library;
+  o.preconditioner_type = choice.preconditioner;
+  o.max_num_iterations = options.max_iterations;
+  o.function_tolerance = options.function_tolerance;
+  o.gradient_tolerance = options.gradient_tolerance;
+  o.parameter_tolerance = options.parameter_tolerance;
+  o.num_threads = num_threads;
+  o.minimizer_progress_to_stdout = false;
+  o.logging_type = ceres::SILENT;
+  if (callback != nullptr) o.callbacks.push_back(callback);
+  return o;
+}
 
 // Copies Ceres' outcome into the report: success, message, costs,
 // iterations (without the evaluation at the start) and time.

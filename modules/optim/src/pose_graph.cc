@@ -847,17 +847,8 @@ StatusOr<PoseGraphSummary> OptimizePoseGraph(PoseGraph* graph,
   summary.num_threads =
       ResolveThreads(options.num_threads, graph->edges.size());
   internal::ProgressCallback callback("pose graph", options.cancelled);
-  ceres::Solver::Options solver_options;
-  solver_options.linear_solver_type = choice.linear_solver;
-  solver_options.sparse_linear_algebra_library_type = choice.sparse_library;
-  solver_options.max_num_iterations = options.max_iterations;
-  solver_options.function_tolerance = options.function_tolerance;
-  solver_options.gradient_tolerance = options.gradient_tolerance;
-  solver_options.parameter_tolerance = options.parameter_tolerance;
-  solver_options.num_threads = summary.num_threads;
-  solver_options.minimizer_progress_to_stdout = false;
-  solver_options.logging_type = ceres::SILENT;
-  solver_options.callbacks.push_back(&callback);
+  const ceres::Solver::Options solver_options =
+      internal::MakeSolverOptions(options, choice, summary.num_threads, &callback);
 
   ceres::Solver::Summary ceres_summary;
   ceres::Solve(solver_options, &problem, &ceres_summary);

@@ -116,6 +116,12 @@ class OccupancyMap {
   // An upper bound on the bytes of the tree the scans would build (voxels
   // crossed by the rays, capped by the voxels of their bounding box).
   static uint64_t EstimateBytes(const std::vector<Scan>& scans, const OccupancyOptions& options);
+  // The estimate, or FailedPrecondition (with the estimate and the limit)
+  // when it exceeds options.max_memory_bytes (0: 80% of the memory
+  // available). Insert checks this first; a pipeline can check it before a
+  // long run that ends in the map.
+  static StatusOr<uint64_t> CheckMemory(const std::vector<Scan>& scans,
+                                        const OccupancyOptions& options);
 
   // Inserts every scan (has_pose must be true) from its sensor origin, in
   // order. Refuses (FailedPrecondition, with the estimate) a run whose

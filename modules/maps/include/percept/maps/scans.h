@@ -55,7 +55,7 @@ struct ReadScansOptions {
 
 // The scans of `dir` (files with a cloud extension, sorted by name). An empty
 // folder, an empty scan, or a pose file that does not match the scans is an
-// error naming the file.
+// error naming the file (FailedPrecondition: bad data, not bad usage).
 StatusOr<std::vector<Scan>> ReadScanFolder(const std::string& dir,
                                            const ReadScansOptions& options = {});
 
@@ -70,7 +70,7 @@ Status WriteScanGraph(const std::string& path, const std::vector<Scan>& scans);
 
 // A scan whose extent (bounding-box diagonal) differs from the median scan's
 // by more than `max_ratio` (a scan in millimetres among scans in metres is
-// about 1000x off) is InvalidArgument naming it, both extents and the ratio.
+// about 1000x off) is FailedPrecondition naming it, both extents and the ratio.
 Status CheckScanUnits(const std::vector<Scan>& scans, double max_ratio = 100);
 
 // `scan`'s points in world coordinates (positions only).
