@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <deque>
 #include <cstring>
 #include <fstream>
 #include <future>
@@ -31,10 +32,6 @@ constexpr Key kEmpty = ~Key{0};
 
 Key Pack(const octomap::OcTreeKey& k) {
   return Key{k[0]} | (Key{k[1]} << 16) | (Key{k[2]} << 32);
-}
-octomap::OcTreeKey Unpack(Key k) {
-  return octomap::OcTreeKey(static_cast<uint16_t>(k), static_cast<uint16_t>(k >> 16),
-                            static_cast<uint16_t>(k >> 32));
 }
 // Spreads the 16 bits of v to every third bit.
 uint64_t Spread3(uint64_t v) {
@@ -109,19 +106,68 @@ class KeySet {
 };
 
 
-// The per-scan update: free and occupied voxels, disjoint, in Morton order.
+// The per-scan update: free and occupied voxels (disjoint), one list in
+// Morton order, which is the octree's depth-first child order. Each entry is
+// (Morton code, key | kOccupiedBit for a hit).
+constexpr Key kOccupiedBit = Key{1} << 63;
 struct ScanUpdate {
-  std::vector<Key> free;
-  std::vector<Key> occupied;
+  std::vector<std::pair<uint64_t, Key>> updates;
+  size_t free = 0, occupied = 0;
   size_t points = 0;
 };
 
-void SortMorton(std::vector<Key>* keys) {
-  std::vector<std::pair<uint64_t, Key>> tagged(keys->size());
-  for (size_t i = 0; i < keys->size(); ++i) tagged[i] = {Morton((*keys)[i]), (*keys)[i]};
-  std::sort(tagged.begin(), tagged.end());
-  for (size_t i = 0; i < keys->size(); ++i) (*keys)[i] = tagged[i].second;
-}
+// An OcTree that applies a whole scan's updates in one descent: each inner
+// node is visited once per scan instead of once per voxel below it. The
+// result is the tree OctoMap's updateNode gives key by key (lazy_eval
+// false): leaf values depend only on each leaf's own updates, a node is
+// created, or a pruned node expanded, by the same rule as updateNodeRecurs,
+// and every node on a changed path is pruned or given the maximum of its
+// children afterwards, as updateNodeRecurs does after each key.
+class BatchOcTree : public octomap::OcTree {
+ public:
+  using octomap::OcTree::OcTree;
+
+  void Apply(const std::vector<std::pair<uint64_t, Key>>& updates) {
+    if (updates.empty()) return;
+    bool created_root = false;
+    if (root == nullptr) {
+      root = new octomap::OcTreeNode();
+      ++tree_size;
+      created_root = true;
+    }
+    size_changed = true;
+    Descend(root, created_root, updates.data(), updates.data() + updates.size(), 0);
+  }
+
+ private:
+  using Update = std::pair<uint64_t, Key>;
+
+  void Descend(octomap::OcTreeNode* node, bool just_created, const Update* begin, const Update* end,
+               unsigned depth) {
+    if (depth == tree_depth) {
+      updateNodeLogOdds(node, (begin->second & kOccupiedBit) ? prob_hit_log : prob_miss_log);
+      return;
+    }
+    const unsigned shift = 3 * (tree_depth - 1 - depth);
+    for (const Update* it = begin; it != end;) {
+      const unsigned pos = static_cast<unsigned>((it->first >> shift) & 7);
+      const Update* stop = it + 1;
+      while (stop != end && static_cast<unsigned>((stop->first >> shift) & 7) == pos) ++stop;
+      bool created = false;
+      if (!nodeChildExists(node, pos)) {
+        if (!nodeHasChildren(node) && !just_created) {
+          expandNode(node);  // a pruned node: its children take its value
+        } else {
+          createNodeChild(node, pos);
+          created = true;
+        }
+      }
+      Descend(getNodeChild(node, pos), created, it, stop, depth + 1);
+      it = stop;
+    }
+    if (!pruneNode(node)) node->updateOccupancyChildren();
+  }
+};
 
 // What OctoMap's computeUpdate / computeDiscreteUpdate compute, on `threads`
 // threads.
@@ -192,14 +238,14 @@ ScanUpdate ComputeUpdate(const octomap::OcTree& tree, const Scan& scan, double m
   for (int w = 1; w < t; ++w) free_sets[w].ForEach([&](Key k) { free.Insert(k); });
   ScanUpdate update;
   update.points = scan.points.size();
-  update.occupied.reserve(occupied.size());
-  occupied.ForEach([&](Key k) { update.occupied.push_back(k); });
-  update.free.reserve(free.size());
+  update.updates.reserve(occupied.size() + free.size());
+  occupied.ForEach([&](Key k) { update.updates.emplace_back(Morton(k), k | kOccupiedBit); });
+  update.occupied = update.updates.size();
   free.ForEach([&](Key k) {
-    if (!occupied.Contains(k)) update.free.push_back(k);
+    if (!occupied.Contains(k)) update.updates.emplace_back(Morton(k), k);
   });
-  SortMorton(&update.free);
-  SortMorton(&update.occupied);
+  update.free = update.updates.size() - update.occupied;
+  std::sort(update.updates.begin(), update.updates.end());
   return update;
 }
 
@@ -430,7 +476,7 @@ Eigen::Vector3d KeyCentre(const octomap::OcTree& tree, const octomap::OcTreeKey&
 
 struct OccupancyMap::Impl {
   explicit Impl(double resolution) : tree(resolution) {}
-  octomap::OcTree tree;
+  BatchOcTree tree;
   // Bounds(), computed on first use after a change of the tree (reset by
   // every non-const method); the mutex because const queries may run on
   // several threads at once.
@@ -574,35 +620,39 @@ StatusOr<InsertStats> OccupancyMap::Insert(const std::vector<Scan>& scans) {
   PERCEPT_ASSIGN_OR_RETURN(stats.estimated_bytes, CheckMemory(scans, options_));
   const auto start = std::chrono::steady_clock::now();
   const int threads = ResolveThreads(options_.threads, 1u << 20);
-  octomap::OcTree& tree = impl_->tree;
+  BatchOcTree& tree = impl_->tree;
   impl_->bounds.reset();
   auto apply = [&](const ScanUpdate& u) {
-    for (Key k : u.free) tree.updateNode(Unpack(k), false, false);
-    for (Key k : u.occupied) tree.updateNode(Unpack(k), true, false);
-    stats.free_updates += u.free.size();
-    stats.occupied_updates += u.occupied.size();
+    tree.Apply(u.updates);
+    stats.free_updates += u.free;
+    stats.occupied_updates += u.occupied;
     stats.points += u.points;
     ++stats.scans;
   };
-  // Cast the rays of scan i + 1 while the updates of scan i are applied. The
-  // key computation only reads the tree's key geometry (resolution), never
-  // its nodes, so the two can run at once.
-  const int cast_threads = std::max(1, threads - 1);
-  std::future<ScanUpdate> next;
-  auto launch = [&](size_t i) {
-    return std::async(std::launch::async, [&, i] {
-      return ComputeUpdate(tree, scans[i], options_.max_range, options_.discretize,
-                           i == 0 ? threads : cast_threads);
-    });
+  // Cast the rays of the next scans while the updates of scan i are applied:
+  // `threads` scans ahead, each on one thread (a scan's few thousand rays
+  // split over threads cost more in merging than they gain). The key
+  // computation only reads the tree's key geometry (resolution), never its
+  // nodes, so it runs beside the updates.
+  std::deque<std::future<ScanUpdate>> ahead;
+  size_t launched = 0;
+  auto launch_more = [&] {
+    while (launched < scans.size() && ahead.size() < static_cast<size_t>(threads)) {
+      const size_t i = launched++;
+      ahead.push_back(std::async(std::launch::async, [&, i] {
+        return ComputeUpdate(tree, scans[i], options_.max_range, options_.discretize, 1);
+      }));
+    }
   };
-  if (!scans.empty()) next = launch(0);
+  launch_more();
   for (size_t i = 0; i < scans.size(); ++i) {
-    ScanUpdate current = next.get();
-    if (i + 1 < scans.size()) next = launch(i + 1);
+    ScanUpdate current = ahead.front().get();
+    ahead.pop_front();
     if (options_.cancelled && options_.cancelled()) {
-      if (next.valid()) next.wait();
+      for (auto& f : ahead) f.wait();
       return Cancelled("occupancy: interrupted after " + std::to_string(i) + " scans");
     }
+    launch_more();
     apply(current);
     if (options_.progress) options_.progress(i + 1, scans.size());
   }

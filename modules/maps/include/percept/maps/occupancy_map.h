@@ -5,10 +5,12 @@
 // voxel of its end point a hit, a hit wins over a miss within one scan; with
 // max_range, longer rays are cut to max_range and give no hit; `discretize`
 // casts one ray per distinct end voxel), so that the same scans and settings
-// give the same tree as OctoMap's graph2tree. Ours is faster: the rays of a
-// scan are cast on every core into open-addressing key sets, the voxel updates
-// are applied in Morton order, and the rays of the next scan are cast while
-// the updates of the current one are applied. A scan's end points are moved
+// give the same tree as OctoMap's graph2tree. Ours is faster: the rays of the
+// next scans are cast (into open-addressing key sets, one scan per core)
+// while the current scan's updates are applied, and those are applied in one
+// depth-first descent in Morton order (each inner node visited once per scan,
+// pruned or given the maximum of its children once) instead of one descent
+// from the root per voxel. A scan's end points are moved
 // to the world with the scan pose in single precision, as graph2tree does, so
 // that voxel boundaries fall the same way.
 //
