@@ -72,71 +72,17 @@ ScanGraphOptions CorridorOptions() {
   return o;
 }
 
-// scan_graph with the default options (ICP, loop closure), run once for the
-// tests that look at it.
-const StatusOr<ScanGraphResult>& CorridorGraph() {
-  static const StatusOr<ScanGraphResult>* result =
-      new StatusOr<ScanGraphResult>(BuildScanGraph(SimulatedCorridor().scans, CorridorOptions()));
-  return *result;
-}
-
 double Ate(const std::vector<Rigid3>& estimate, const std::vector<Rigid3>& truth) {
   StatusOr<AteResult> ate = AbsoluteTrajectoryError(estimate, truth);
   EXPECT_TRUE(ate.ok()) << ate.status().ToString();
   return ate.ok() ? ate->rmse_m : INFINITY;
 }
 
-TEST(CorridorSlam, LoopClosureCutsTheOdometryErrorFivefold) {
-  SKIP_WITHOUT_DATA();
-  const Corridor& c = SimulatedCorridor();
-  ASSERT_FALSE(c.scans.empty());
-  const StatusOr<ScanGraphResult>& r = CorridorGraph();
-  ASSERT_TRUE(r.ok()) << r.status().ToString();
-  const double odo = Ate(c.odometry.poses, c.truth);
-  const double slam = Ate(r->poses, c.truth);
-  std::printf("corridor: ATE odometry %.4f m, scan_graph %.4f m (%.1fx); %zu sequential edges "
-              "(%zu failed), %zu loop candidates, %zu verified, %zu rejected; %.2f s matching "
-              "(%zu pairs, %.1f ms per pair), %.3f s optimising\n",
-              odo, slam, odo / slam, r->sequential_edges, r->sequential_failures,
-              r->loop_candidates, r->loop_verified, r->loop_rejected, r->matching_time_s,
-              r->matched_pairs, 1000 * r->matching_time_s / r->matched_pairs,
-              r->optimisation_time_s);
-  EXPECT_GT(r->loop_verified, 10u);
-  // Measured 2026-12-14: 0.462 m -> 0.061 m (7.6x). The simulated world is
-  // made of 8 cm voxels whose faces two viewpoints see differently, which
-  // limits a single ICP match to about 1 cm and 0.2 degrees.
-  EXPECT_LT(slam * 5, odo);
-}
-
-TEST(CorridorSlam, MlsMatchingAsTheConstraintSource) {
-  SKIP_WITHOUT_DATA();
-  const Corridor& c = SimulatedCorridor();
-  ASSERT_FALSE(c.scans.empty());
-  ScanGraphOptions o = CorridorOptions();
-  o.matcher = ScanGraphOptions::Matcher::kMls;
-  o.mls_cell_size = 0.2;
-  o.loop_descriptor_candidates = 0;  // proximity candidates only (the ICP test covers both)
-  StatusOr<ScanGraphResult> r = BuildScanGraph(c.scans, o);
-  ASSERT_TRUE(r.ok()) << r.status().ToString();
-  const double odo = Ate(c.odometry.poses, c.truth);
-  const double slam = Ate(r->poses, c.truth);
-  std::printf("corridor (MLS matching): ATE odometry %.4f m, scan_graph %.4f m (%.1fx); %zu "
-              "sequential edges (%zu failed), %zu loop closures verified, %zu rejected; %.2f s "
-              "matching (%.1f ms per pair)\n",
-              odo, slam, odo / slam, r->sequential_edges, r->sequential_failures,
-              r->loop_verified, r->loop_rejected, r->matching_time_s,
-              1000 * r->matching_time_s / r->matched_pairs);
-  // Measured 2026-12-14: 0.462 m -> 0.166 m (2.8x): MLS maps of a single
-  // VLP-16 scan are sparse, so its constraints are weaker than ICP's.
-  EXPECT_LT(slam * 2, odo);
-}
-
-TEST(CorridorSlam, OneWrongLoopClosureDoesNotBendTheMap) {
-  SKIP_WITHOUT_DATA();
-  const Corridor& c = SimulatedCorridor();
-  ASSERT_FALSE(c.scans.empty());
-  const StatusOr<ScanGraphResult>& r = CorridorGraph();
-  ASSERT_TRUE(r.ok()) << r.status().ToString();
+// One deliberately wrong loop closure added to the graph of `r`: the ATE
+// stays within 10% of the clean result. (Part of the test below: ctest runs
+// each test in a process of its own, and the graph takes a minute to build.)
+void ExpectOneWrongLoopClosureDoesNotBendTheMap(const Corridor& c, const ScanGraphResult& result) {
+  const ScanGraphResult* r = &result;
   const double clean = Ate(r->poses, c.truth);
   // A confident loop closure between scans 10 m apart, claiming they
   // coincide: what a corridor's look-alike places can produce.
@@ -183,6 +129,52 @@ TEST(CorridorSlam, OneWrongLoopClosureDoesNotBendTheMap) {
   poses.clear();
   for (const optim::PoseGraphVertex& v : plain.vertices) poses.push_back(v.world_from_node);
   EXPECT_GT(Ate(poses, c.truth), 2 * clean);
+}
+
+TEST(CorridorSlam, LoopClosureCutsTheOdometryErrorFivefoldAndOneWrongClosureDoesNotBendIt) {
+  SKIP_WITHOUT_DATA();
+  const Corridor& c = SimulatedCorridor();
+  ASSERT_FALSE(c.scans.empty());
+  const StatusOr<ScanGraphResult> r = BuildScanGraph(c.scans, CorridorOptions());
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  const double odo = Ate(c.odometry.poses, c.truth);
+  const double slam = Ate(r->poses, c.truth);
+  std::printf("corridor: ATE odometry %.4f m, scan_graph %.4f m (%.1fx); %zu sequential edges "
+              "(%zu failed), %zu loop candidates, %zu verified, %zu rejected; %.2f s matching "
+              "(%zu pairs, %.1f ms per pair), %.3f s optimising\n",
+              odo, slam, odo / slam, r->sequential_edges, r->sequential_failures,
+              r->loop_candidates, r->loop_verified, r->loop_rejected, r->matching_time_s,
+              r->matched_pairs, 1000 * r->matching_time_s / r->matched_pairs,
+              r->optimisation_time_s);
+  EXPECT_GT(r->loop_verified, 10u);
+  // Measured 2026-12-14: 0.462 m -> 0.061 m (7.6x). The simulated world is
+  // made of 8 cm voxels whose faces two viewpoints see differently, which
+  // limits a single ICP match to about 1 cm and 0.2 degrees.
+  EXPECT_LT(slam * 5, odo);
+  ExpectOneWrongLoopClosureDoesNotBendTheMap(c, *r);
+}
+
+TEST(CorridorSlam, MlsMatchingAsTheConstraintSource) {
+  SKIP_WITHOUT_DATA();
+  const Corridor& c = SimulatedCorridor();
+  ASSERT_FALSE(c.scans.empty());
+  ScanGraphOptions o = CorridorOptions();
+  o.matcher = ScanGraphOptions::Matcher::kMls;
+  o.mls_cell_size = 0.2;
+  o.loop_descriptor_candidates = 0;  // proximity candidates only (the ICP test covers both)
+  StatusOr<ScanGraphResult> r = BuildScanGraph(c.scans, o);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  const double odo = Ate(c.odometry.poses, c.truth);
+  const double slam = Ate(r->poses, c.truth);
+  std::printf("corridor (MLS matching): ATE odometry %.4f m, scan_graph %.4f m (%.1fx); %zu "
+              "sequential edges (%zu failed), %zu loop closures verified, %zu rejected; %.2f s "
+              "matching (%.1f ms per pair)\n",
+              odo, slam, odo / slam, r->sequential_edges, r->sequential_failures,
+              r->loop_verified, r->loop_rejected, r->matching_time_s,
+              1000 * r->matching_time_s / r->matched_pairs);
+  // Measured 2026-12-14: 0.462 m -> 0.166 m (2.8x): MLS maps of a single
+  // VLP-16 scan are sparse, so its constraints are weaker than ICP's.
+  EXPECT_LT(slam * 2, odo);
 }
 
 TEST(CorridorSlam, OccupancyMapOfTheScansAgreesWithTheSourceMap) {

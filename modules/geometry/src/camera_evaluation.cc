@@ -1,3 +1,4 @@
+#include "percept/core/statistics.h"
 #include "percept/geometry/camera_evaluation.h"
 
 #include <Eigen/Core>
@@ -377,15 +378,6 @@ std::vector<NamedPose> PosesFromReconstruction(const Reconstruction& rec) {
 
 namespace {
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  const size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + mid, v.end());
-  const double upper = v[mid];
-  if (v.size() % 2 == 1) return upper;
-  const double lower = *std::max_element(v.begin(), v.begin() + mid);
-  return 0.5 * (lower + upper);
-}
 
 ErrorStats Stats(const std::vector<double>& v) {
   ErrorStats stats;

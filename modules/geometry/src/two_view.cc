@@ -1,6 +1,7 @@
 // Two-view geometry: the linear and 7-point solvers, errors, essential
 // decomposition with cheirality, triangulation, the RANSAC estimators and
 // per-pair model selection. The 5-point solver is in essential_five_point.cc.
+#include "percept/core/statistics.h"
 #include "percept/geometry/two_view.h"
 
 #include <Eigen/Eigenvalues>
@@ -690,20 +691,6 @@ PoseRecovery RecoverPose(const Eigen::Matrix3d& E, const Points2D& x1n,
   return best;
 }
 
-double Median(std::vector<double> values) {
-  if (values.empty()) return 0.0;
-  const size_t mid = values.size() / 2;
-  std::nth_element(values.begin(),
-                   values.begin() + static_cast<std::ptrdiff_t>(mid),
-                   values.end());
-  double m = values[mid];
-  if (values.size() % 2 == 0) {
-    m = 0.5 * (m + *std::max_element(
-                       values.begin(),
-                       values.begin() + static_cast<std::ptrdiff_t>(mid)));
-  }
-  return m;
-}
 
 // Rotation R minimising sum |f2 - R f1|^2 over unit bearings (Kabsch).
 Eigen::Quaterniond RotationFromBearings(const Points2D& x1n,

@@ -1,3 +1,4 @@
+#include "percept/core/statistics.h"
 #include "percept/maps/scan_graph.h"
 
 #include <algorithm>
@@ -216,11 +217,6 @@ Matrix6d OdometryInformation(const Rigid3& motion, const ScanGraphOptions& o) {
 
 Matrix6d Symmetric(const Matrix6d& m) { return 0.5 * (m + m.transpose()); }
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
-}
 
 // Connected components over the edges (union-find); labels per vertex.
 std::vector<size_t> Components(size_t n, const std::vector<optim::PoseGraphEdge>& edges,

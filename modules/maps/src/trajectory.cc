@@ -1,3 +1,4 @@
+#include "percept/core/statistics.h"
 #include "percept/maps/trajectory.h"
 
 #include <algorithm>
@@ -44,15 +45,6 @@ Status CheckTrajectories(const std::vector<Rigid3>& estimated,
   return Status::Ok();
 }
 
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0;
-  const size_t mid = v.size() / 2;
-  std::nth_element(v.begin(), v.begin() + mid, v.end());
-  const double upper = v[mid];
-  if (v.size() % 2 == 1) return upper;
-  const double lower = *std::max_element(v.begin(), v.begin() + mid);
-  return 0.5 * (lower + upper);
-}
 
 }  // namespace
 
