@@ -70,9 +70,6 @@ void MarkGap(double z, ElevationCell* c) {
 Status ElevationMap::Insert(const PointSet& points,
                             const std::optional<Eigen::Vector3d>& sensor_origin) {
   PERCEPT_RETURN_IF_ERROR(options_.Check());
-  if (sensor_origin && !sensor_origin->allFinite()) {
-    return InvalidArgument("sensor origin is not finite");
-  }
   PERCEPT_ASSIGN_OR_RETURN(internal::Binned binned,
                            internal::BinPoints(points, options_.cell_size, options_.noise,
                                                sensor_origin));

@@ -15,6 +15,7 @@ StatusOr<Binned> BinPoints(const PointSet& points, double cell_size,
                            const HeightNoiseModel& noise,
                            const std::optional<Eigen::Vector3d>& origin) {
   PERCEPT_RETURN_IF_ERROR(points.Check());
+  if (origin && !origin->allFinite()) return InvalidArgument("sensor origin is not finite");
   const size_t n = points.size();
   Binned out;
   if (n == 0) return out;

@@ -86,7 +86,8 @@ struct Binned {
 // Bins the finite points of `points` (world coordinates) into cells of
 // `cell_size`. Sigma per point from `noise` (range from `origin` if given).
 // O(n) with a counting sort over the bounding box when it is dense enough,
-// else a sort by cell key. A point outside the int32 cell range is an error.
+// else a sort by cell key. A point outside the int32 cell range, or a
+// non-finite origin, is an error.
 StatusOr<Binned> BinPoints(const PointSet& points, double cell_size,
                            const HeightNoiseModel& noise,
                            const std::optional<Eigen::Vector3d>& origin);

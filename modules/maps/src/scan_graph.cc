@@ -296,9 +296,7 @@ StatusOr<PointSet> MergeScans(const std::vector<Scan>& scans, const std::vector<
   merged.Resize(total);
   Eigen::Index at = 0;
   for (size_t k = 0; k < scans.size(); ++k) {
-    Scan moved = scans[k];
-    moved.world_from_sensor = poses[k];
-    const PointSet w = WorldPoints(moved);
+    const PointSet w = WorldPoints(scans[k].points, poses[k]);
     merged.positions.middleCols(at, w.positions.cols()) = w.positions;
     at += w.positions.cols();
   }
@@ -331,11 +329,7 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
   ScanGraphResult result;
   // Scale from the data: the median scan extent.
   std::vector<double> extents;
-  for (const Scan& s : scans) {
-    const Eigen::Vector3d lo = s.points.positions.rowwise().minCoeff();
-    const Eigen::Vector3d hi = s.points.positions.rowwise().maxCoeff();
-    extents.push_back((hi - lo).norm());
-  }
+  for (const Scan& s : scans) extents.push_back(ScanExtent(s));
   const double voxel = o.voxel > 0 ? o.voxel : Median(extents) / 100;
   const double max_dist = o.max_correspondence_distance > 0 ? o.max_correspondence_distance : 4 * voxel;
   const double loop_dist = o.loop_max_distance > 0 ? o.loop_max_distance : 2 * max_dist;

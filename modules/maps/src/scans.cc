@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -194,6 +195,36 @@ std::vector<PoseEntry> PosesOf(const std::vector<Scan>& scans) {
   return poses;
 }
 
+StatusOr<std::vector<Rigid3>> PosesForScans(const std::vector<PoseEntry>& poses,
+                                            const std::vector<Scan>& scans,
+                                            const std::string& pose_file,
+                                            bool extra_poses_allowed) {
+  std::map<std::string, size_t> index;
+  for (size_t k = 0; k < scans.size(); ++k) index.emplace(scans[k].name, k);
+  std::vector<std::optional<Rigid3>> found(scans.size());
+  for (const PoseEntry& p : poses) {
+    auto it = index.find(p.name);
+    if (it == index.end()) it = index.find(Stem(p.name));
+    if (it == index.end()) {
+      if (extra_poses_allowed) continue;
+      return FailedPrecondition(pose_file + ": pose for '" + p.name +
+                                "', which is not one of the scans");
+    }
+    found[it->second] = p.world_from_sensor;
+  }
+  std::vector<Rigid3> out;
+  out.reserve(scans.size());
+  for (size_t k = 0; k < scans.size(); ++k) {
+    if (!found[k]) {
+      return FailedPrecondition(pose_file + ": " + std::to_string(poses.size()) + " poses for " +
+                                std::to_string(scans.size()) + " scans: none for '" +
+                                scans[k].name + "'");
+    }
+    out.push_back(*found[k]);
+  }
+  return out;
+}
+
 StatusOr<std::vector<Scan>> ReadScanFolder(const std::string& dir,
                                            const ReadScansOptions& options) {
   std::error_code ec;
@@ -208,7 +239,7 @@ StatusOr<std::vector<Scan>> ReadScanFolder(const std::string& dir,
     return FailedPrecondition(dir + ": no scans (expected .ply, .pcd, .xyz or .txt files)");
   }
   std::vector<Scan> scans;
-  std::map<std::string, size_t> index;
+  std::set<std::string> names;  // unique up to the extension
   for (const fs::path& file : files) {
     cloud::ReadCloudOptions read;
     read.units = options.units;
@@ -217,31 +248,20 @@ StatusOr<std::vector<Scan>> ReadScanFolder(const std::string& dir,
     if (points.empty()) return FailedPrecondition(file.string() + ": the scan has no points");
     Scan scan;
     scan.name = file.stem().string();
-    if (!index.emplace(scan.name, scans.size()).second) {
+    if (!names.insert(scan.name).second) {
       return FailedPrecondition(file.string() + ": a second scan named '" + scan.name +
-                             "' (file names must differ by more than the extension)");
+                                "' (file names must differ by more than the extension)");
     }
     scan.points = std::move(points);
     scans.push_back(std::move(scan));
   }
   if (options.pose_file.empty()) return scans;
   PERCEPT_ASSIGN_OR_RETURN(std::vector<PoseEntry> poses, ReadPoseFile(options.pose_file));
-  for (const PoseEntry& p : poses) {
-    auto it = index.find(p.name);
-    if (it == index.end()) it = index.find(Stem(p.name));
-    if (it == index.end()) {
-      return FailedPrecondition(options.pose_file + ": pose for '" + p.name + "', which is not a scan of " +
-                             dir);
-    }
-    scans[it->second].world_from_sensor = p.world_from_sensor;
-    scans[it->second].has_pose = true;
-  }
-  for (const Scan& s : scans) {
-    if (!s.has_pose) {
-      return FailedPrecondition(options.pose_file + ": " + std::to_string(poses.size()) +
-                             " poses for " + std::to_string(scans.size()) + " scans: none for '" +
-                             s.name + "'");
-    }
+  PERCEPT_ASSIGN_OR_RETURN(std::vector<Rigid3> matched,
+                           PosesForScans(poses, scans, options.pose_file));
+  for (size_t k = 0; k < scans.size(); ++k) {
+    scans[k].world_from_sensor = matched[k];
+    scans[k].has_pose = true;
   }
   return scans;
 }
@@ -302,15 +322,7 @@ Status WriteScanGraph(const std::string& path, const std::vector<Scan>& scans) {
 
 Status CheckScanUnits(const std::vector<Scan>& scans, double max_ratio) {
   std::vector<double> extents;
-  for (const Scan& s : scans) {
-    if (s.points.empty()) {
-      extents.push_back(0);
-      continue;
-    }
-    const Eigen::Vector3d lo = s.points.positions.rowwise().minCoeff();
-    const Eigen::Vector3d hi = s.points.positions.rowwise().maxCoeff();
-    extents.push_back((hi - lo).norm());
-  }
+  for (const Scan& s : scans) extents.push_back(ScanExtent(s));
   std::vector<double> sorted = extents;
   std::sort(sorted.begin(), sorted.end());
   const double median = sorted.empty() ? 0 : sorted[sorted.size() / 2];
@@ -330,13 +342,22 @@ Status CheckScanUnits(const std::vector<Scan>& scans, double max_ratio) {
   return Status::Ok();
 }
 
-PointSet WorldPoints(const Scan& scan) {
+double ScanExtent(const Scan& scan) {
+  if (scan.points.empty()) return 0;
+  const Eigen::Vector3d lo = scan.points.positions.rowwise().minCoeff();
+  const Eigen::Vector3d hi = scan.points.positions.rowwise().maxCoeff();
+  return (hi - lo).norm();
+}
+
+PointSet WorldPoints(const PointSet& sensor_points, const Rigid3& world_from_sensor) {
   PointSet out;
-  out.Resize(scan.points.size());
-  const Eigen::Matrix3d r = scan.world_from_sensor.rotation.toRotationMatrix();
-  const Eigen::Vector3d t = scan.world_from_sensor.translation + r * scan.points.origin;
-  out.positions = (r * scan.points.positions).colwise() + t;
+  out.Resize(sensor_points.size());
+  const Eigen::Matrix3d r = world_from_sensor.rotation.toRotationMatrix();
+  const Eigen::Vector3d t = world_from_sensor.translation + r * sensor_points.origin;
+  out.positions = (r * sensor_points.positions).colwise() + t;
   return out;
 }
+
+PointSet WorldPoints(const Scan& scan) { return WorldPoints(scan.points, scan.world_from_sensor); }
 
 }  // namespace percept::maps

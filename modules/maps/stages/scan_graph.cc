@@ -2,7 +2,6 @@
 // or an OctoMap .graph) -> optimised poses, the pose graph, the merged cloud,
 // and ATE / RPE against a ground truth when one is given.
 #include <cmath>
-#include <filesystem>
 #include <memory>
 
 #include <nlohmann/json.hpp>
@@ -19,7 +18,6 @@
 namespace percept::stages {
 namespace {
 
-namespace fs = std::filesystem;
 using nlohmann::json;
 using pipeline::ParamSpec;
 
@@ -51,20 +49,9 @@ json AteJson(const maps::AteResult& a) {
 Status Evaluate(const std::string& gt_path, const std::vector<maps::Scan>& scans,
                 const std::vector<Rigid3>& estimate, bool has_input_poses, json* m) {
   PERCEPT_ASSIGN_OR_RETURN(std::vector<maps::PoseEntry> gt_entries, maps::ReadPoseFile(gt_path));
-  std::map<std::string, Rigid3> by_name;
-  for (const maps::PoseEntry& e : gt_entries) {
-    by_name[fs::path(e.name).stem().string()] = e.world_from_sensor;
-  }
-  std::vector<Rigid3> gt;
-  for (const maps::Scan& s : scans) {
-    auto it = by_name.find(s.name);
-    if (it == by_name.end()) {
-      return InvalidArgument(gt_path + ": no ground-truth pose for scan '" + s.name + "' (" +
-                             std::to_string(gt_entries.size()) + " poses for " +
-                             std::to_string(scans.size()) + " scans)");
-    }
-    gt.push_back(it->second);
-  }
+  PERCEPT_ASSIGN_OR_RETURN(std::vector<Rigid3> gt,
+                           maps::PosesForScans(gt_entries, scans, gt_path,
+                                               /*extra_poses_allowed=*/true));
   json& ev = (*m)["ground_truth"];
   ev["file"] = gt_path;
   PERCEPT_ASSIGN_OR_RETURN(maps::AteResult ate, maps::AbsoluteTrajectoryError(estimate, gt));

@@ -46,6 +46,16 @@ Status WritePoseFile(const std::string& path, const std::vector<PoseEntry>& pose
                      const std::string& comment = "");
 std::vector<PoseEntry> PosesOf(const std::vector<Scan>& scans);
 
+// The pose of each scan from the lines of `pose_file` (matched by name, or
+// by the name without its extension), in scan order. Every scan must have a
+// pose (FailedPrecondition naming the first without one); a pose for no scan
+// is an error too unless `extra_poses_allowed` (a ground truth may cover
+// more scans than a run uses).
+StatusOr<std::vector<Rigid3>> PosesForScans(const std::vector<PoseEntry>& poses,
+                                            const std::vector<Scan>& scans,
+                                            const std::string& pose_file,
+                                            bool extra_poses_allowed = false);
+
 struct ReadScansOptions {
   cloud::Units units = cloud::Units::kMetres;
   // Poses for the scans (empty: none; every scan then has has_pose false).
@@ -73,7 +83,12 @@ Status WriteScanGraph(const std::string& path, const std::vector<Scan>& scans);
 // about 1000x off) is FailedPrecondition naming it, both extents and the ratio.
 Status CheckScanUnits(const std::vector<Scan>& scans, double max_ratio = 100);
 
-// `scan`'s points in world coordinates (positions only).
+// The diagonal of a scan's bounding box in its sensor frame (0 when empty).
+double ScanExtent(const Scan& scan);
+
+// `scan`'s points in world coordinates (positions only); the second form with
+// another pose for the same points.
 PointSet WorldPoints(const Scan& scan);
+PointSet WorldPoints(const PointSet& sensor_points, const Rigid3& world_from_sensor);
 
 }  // namespace percept::maps
