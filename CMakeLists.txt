@@ -56,6 +56,7 @@ add_subdirectory(modules/sfm)
 add_subdirectory(modules/cloud)
 add_subdirectory(modules/recognition2d)
 add_subdirectory(modules/maps)
+add_subdirectory(modules/recognition3d)
 add_subdirectory(apps/percept)
 
 if(PERCEPT_BUILD_TESTS)

@@ -26,12 +26,14 @@
 #include "percept/stages/core.h"
 #include "percept/stages/features.h"
 #include "percept/stages/maps.h"
+#include "percept/stages/recognition3d.h"
 #include "percept/stages/geometry.h"
 #include "percept/stages/optim.h"
 #include "percept/stages/recognition2d.h"
 #include "percept/stages/sfm.h"
 #include "cloud_commands.h"
 #include "map_commands.h"
+#include "recognize3d_commands.h"
 #include "recognition_commands.h"
 #include "reconstruct.h"
 
@@ -429,6 +431,40 @@ int main(int argc, char** argv) {
                 "take the poses as given (no scan matching), as graph2tree does");
   AddGeneratedRunOptions(map, &map_args.workspace, &threads);
 
+  percept::app::RecognizeArgs recognize_args;
+  auto* recognize = app.add_subcommand(
+      "recognize", "find rigid models (CAD meshes or model clouds) in a scene cloud: 6-DoF poses");
+  recognize->add_option("--scene", recognize_args.scene, "scene cloud (.ply, .pcd, .xyz)")->required();
+  recognize->add_option("--models", recognize_args.models,
+                        "a model file or a folder of them (meshes or clouds)")
+      ->required();
+  recognize->add_option("--out", recognize_args.out,
+                        "folder for detections.json and scene_detections.ply")
+      ->required();
+  recognize->add_option("--method", recognize_args.method, "local (global is not built yet)")
+      ->check(CLI::IsMember({"local", "global"}));
+  recognize->add_option("--keypoints", recognize_args.keypoints, "uniform or iss")
+      ->check(CLI::IsMember({"uniform", "iss"}));
+  recognize->add_option("--descriptor", recognize_args.descriptor, "shot, fpfh or spin")
+      ->check(CLI::IsMember({"shot", "fpfh", "spin"}));
+  recognize->add_option("--units", recognize_args.units, "units of the model files")
+      ->check(CLI::IsMember({"m", "cm", "mm"}));
+  recognize->add_option("--scene-units", recognize_args.scene_units, "units of the scene file")
+      ->check(CLI::IsMember({"m", "cm", "mm"}));
+  recognize->add_option("--viewpoint", recognize_args.viewpoint,
+                        "the sensor as x,y,z in scene coordinates, or 'outward' for a scene "
+                        "fused from several views");
+  recognize->add_option("--keypoint-radius", recognize_args.keypoint_radius,
+                        "model keypoint cell in metres (0: model diameter / 20)")
+      ->check(CLI::Range(0.0, 1e3));
+  recognize->add_option("--scene-keypoint-radius", recognize_args.scene_keypoint_radius,
+                        "scene keypoint cell in metres (0: the model keypoint radius)")
+      ->check(CLI::Range(0.0, 1e3));
+  recognize->add_option("--descriptor-radius", recognize_args.descriptor_radius,
+                        "descriptor support radius in metres (0: model diameter / 5)")
+      ->check(CLI::Range(0.0, 1e3));
+  AddGeneratedRunOptions(recognize, &recognize_args.workspace, &threads);
+
   percept::app::TrainLandmarksArgs train_lm_args;
   auto* train_lm = app.add_subcommand(
       "train-landmarks", "train a landmark model on NAME.jpg + NAME.pts pairs (68 lines x y)");
@@ -458,6 +494,7 @@ int main(int argc, char** argv) {
   if (reg.ok()) reg = percept::stages::RegisterCloudStages(registry);
   if (reg.ok()) reg = percept::stages::RegisterRecognition2dStages(registry);
   if (reg.ok()) reg = percept::stages::RegisterMapsStages(registry);
+  if (reg.ok()) reg = percept::stages::RegisterRecognition3dStages(registry);
   if (!reg.ok()) {
     std::cerr << "percept: internal error: " << reg.message() << "\n";
     return 1;
@@ -526,6 +563,9 @@ int main(int argc, char** argv) {
         {"map", &map_args.workspace,
          [&](std::string* e) { return app_cmd::MapConfigYaml(map_args, e); },
          [&](const auto& r) { return app_cmd::FinishMap(map_args, r); }},
+        {"recognize", &recognize_args.workspace,
+         [&](std::string* e) { return app_cmd::RecognizeConfigYaml(recognize_args, e); },
+         [&](const auto& r) { return app_cmd::FinishRecognize(recognize_args, r); }},
         {"landmarks", &landmarks_args.workspace,
          [&](std::string* e) { return app_cmd::LandmarksConfigYaml(landmarks_args, e); },
          [&](const auto& r) { return app_cmd::FinishLandmarks(landmarks_args, r); }},

@@ -34,3 +34,10 @@ endif()
 # simulated scan graph of geb079, and scan_graph's time per scan pair.
 add_executable(maps_bench EXCLUDE_FROM_ALL maps_bench.cc)
 target_link_libraries(maps_bench PRIVATE percept_maps percept_core)
+
+# recognition3d.sh: PCL's reference for percept_recognition3d, the recipe of
+# PCL's correspondence-grouping tutorial (SHOT + geometric consistency).
+add_executable(recognition3d_pcl_bench EXCLUDE_FROM_ALL recognition3d_pcl_bench.cc)
+target_link_libraries(recognition3d_pcl_bench PRIVATE ${PCL_LIBRARIES} nlohmann_json::nlohmann_json)
+target_include_directories(recognition3d_pcl_bench SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_compile_definitions(recognition3d_pcl_bench PRIVATE ${PCL_DEFINITIONS})

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cctype>
 #include <charconv>
+#include <cmath>
 #include <cstdio>
+#include <sstream>
 
 namespace percept {
 
@@ -13,6 +15,14 @@ std::string FormatDouble17(double v) {
   char buf[64];
   const auto res = std::to_chars(buf, buf + sizeof(buf), v, std::chars_format::general, 17);
   return std::string(buf, res.ptr);
+}
+
+std::string FormatNumber(double v) {
+  if (std::isnan(v)) return "nan";
+  if (std::isinf(v)) return v > 0 ? "inf" : "-inf";
+  std::ostringstream os;
+  os << v;
+  return os.str();
 }
 
 size_t EditDistance(std::string_view a, std::string_view b) {

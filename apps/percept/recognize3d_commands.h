@@ -1,0 +1,31 @@
+// `percept recognize`: a generated pipeline, load_cloud (the scene) ->
+// recognize_3d, run in a temporary workspace (or --workspace); detections.json
+// and scene_detections.ply are copied into --out and a summary is printed.
+#pragma once
+
+#include <string>
+
+#include "percept/pipeline/runner.h"
+
+namespace percept::app {
+
+struct RecognizeArgs {
+  std::string scene;                  // scene cloud file
+  std::string models;                 // model file or folder
+  std::string out;                    // folder; required
+  std::string method = "local";       // local (global: not built yet)
+  std::string keypoints = "uniform";  // uniform, iss
+  std::string descriptor = "shot";    // shot, fpfh, spin
+  std::string units = "m";            // of the model files
+  std::string scene_units = "m";
+  std::string viewpoint = "0,0,0";    // x,y,z, or "outward" for fused scenes
+  double keypoint_radius = 0;         // metres; 0: the stage default (diameter / 20)
+  double scene_keypoint_radius = 0;   // 0: keypoint_radius
+  double descriptor_radius = 0;       // 0: diameter / 5
+  std::string workspace;
+};
+
+std::string RecognizeConfigYaml(const RecognizeArgs& args, std::string* error);
+int FinishRecognize(const RecognizeArgs& args, const pipeline::RunReport& report);
+
+}  // namespace percept::app

@@ -1,0 +1,92 @@
+// Local 3D descriptors at keypoints, and their matching.
+//
+//   shot  SHOT (Tombari, Salti & Di Stefano 2010): 352 bins, histograms of
+//         normal angles in 32 spatial sectors of a disambiguated local
+//         reference frame; also returns that frame per keypoint.
+//   fpfh  fast point feature histograms (Rusu 2009): 33 bins.
+//   spin  spin images (Johnson & Hebert 1999): for each neighbour, alpha =
+//         its distance from the keypoint's normal line and beta = its
+//         signed height along the normal, binned on a (width + 1) x
+//         (2 width + 1) grid; 153 bins for width 8.
+//
+// All three run on PCL (kept in src/pcl_descriptors.cc) behind this
+// interface: each keypoint looks at the `surface` points within `radius`,
+// whose normals must be given. A keypoint whose neighbourhood is too small
+// (fewer than `min_neighbors` points, or a histogram that is not finite)
+// is marked invalid; matching skips it.
+//
+// Matching: for each scene descriptor, its nearest model descriptor (FLANN
+// k-d tree, exact by default), kept when the distance is at most
+// max_distance and, with ratio < 1, when it is below ratio times the second
+// nearest (Lowe's test).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "percept/core/point_set.h"
+#include "percept/core/status.h"
+
+namespace percept::recognition3d {
+
+enum class DescriptorType { kShot, kFpfh, kSpin };
+
+// "shot", "fpfh", "spin". InvalidArgument naming the accepted names otherwise.
+StatusOr<DescriptorType> DescriptorTypeFromName(const std::string& name);
+const char* DescriptorTypeName(DescriptorType type);
+
+struct DescriptorOptions {
+  DescriptorType type = DescriptorType::kShot;
+  double radius = 0.02;  // support radius (metres, > 0)
+  int spin_width = 8;    // spin: image width in bins (>= 2)
+  int min_neighbors = 5; // fewer points within radius: invalid
+  int threads = 0;       // 0 = all cores
+  Status Check() const;
+};
+
+// Bins per descriptor: 352, 33, or (w + 1)(2w + 1) for spin images.
+int DescriptorSize(const DescriptorOptions& options);
+
+struct Descriptors {
+  DescriptorType type = DescriptorType::kShot;
+  Eigen::MatrixXf values;         // DescriptorSize rows, one column per keypoint
+  std::vector<char> valid;        // per keypoint
+  // SHOT only: the local reference frame of each keypoint, its x, y, z axes
+  // as the three columns of a rotation (world from local), stored column by
+  // column (9 rows). Empty for the other types.
+  Eigen::Matrix<float, 9, Eigen::Dynamic> frames;
+  size_t size() const { return valid.size(); }
+  size_t NumValid() const;
+};
+
+// Descriptors at surface.positions.col(k) for each k in `keypoints`.
+// InvalidArgument when the surface has no normals or an index is out of
+// range.
+StatusOr<Descriptors> ComputeDescriptors(const PointSet& surface, const std::vector<int>& keypoints,
+                                         const DescriptorOptions& options);
+
+struct MatchOptions {
+  double max_distance = 0;  // descriptor-space L2; 0: no limit
+  double ratio = 1.0;       // in (0, 1]; 1: no ratio test
+  // Exact search (FLANN's single k-d tree, as PCL's KdTreeFLANN); false:
+  // 4 randomized trees with `checks` leaves visited, seeded.
+  bool exact = true;
+  int checks = 256;
+  int threads = 0;
+  Status Check() const;
+};
+
+struct DescriptorMatch {
+  int model = 0;  // index into the model's keypoints
+  int scene = 0;  // index into the scene's keypoints
+  float distance = 0;
+};
+
+// Ordered by scene index. The two sets must be of one type and size.
+StatusOr<std::vector<DescriptorMatch>> MatchDescriptors(const Descriptors& model,
+                                                        const Descriptors& scene,
+                                                        const MatchOptions& options);
+
+}  // namespace percept::recognition3d

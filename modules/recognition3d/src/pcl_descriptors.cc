@@ -1,0 +1,115 @@
+// SHOT and FPFH through PCL (SHOTEstimationOMP with its SHOT local
+// reference frames, FPFHEstimationOMP), on keypoints with the full surface
+// as search surface.
+#include "pcl_descriptors.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include <pcl/console/print.h>
+#include <pcl/features/fpfh_omp.h>
+#include <pcl/features/shot_omp.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+
+namespace percept::recognition3d::internal {
+namespace {
+
+pcl::PointCloud<pcl::PointXYZ>::Ptr ToPcl(const Eigen::Matrix3Xf& points) {
+  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
+  cloud->resize(static_cast<size_t>(points.cols()));
+  for (Eigen::Index i = 0; i < points.cols(); ++i) {
+    (*cloud)[static_cast<size_t>(i)].getVector3fMap() = points.col(i);
+  }
+  cloud->width = static_cast<uint32_t>(points.cols());
+  cloud->height = 1;
+  return cloud;
+}
+
+pcl::PointCloud<pcl::Normal>::Ptr NormalsToPcl(const Eigen::Matrix3Xf& normals) {
+  pcl::PointCloud<pcl::Normal>::Ptr cloud(new pcl::PointCloud<pcl::Normal>);
+  cloud->resize(static_cast<size_t>(normals.cols()));
+  for (Eigen::Index i = 0; i < normals.cols(); ++i) {
+    (*cloud)[static_cast<size_t>(i)].getNormalVector3fMap() = normals.col(i);
+  }
+  cloud->width = static_cast<uint32_t>(normals.cols());
+  cloud->height = 1;
+  return cloud;
+}
+
+// A histogram is usable when finite and not all zero.
+bool Usable(const float* h, int n) {
+  float sum = 0;
+  for (int b = 0; b < n; ++b) {
+    if (!std::isfinite(h[b])) return false;
+    sum += std::abs(h[b]);
+  }
+  return sum > 0;
+}
+
+}  // namespace
+
+Status ComputePclDescriptors(const Eigen::Matrix3Xf& surface, const Eigen::Matrix3Xf& normals,
+                             const std::vector<int>& keypoints, const DescriptorOptions& options,
+                             Descriptors* out) {
+  // PCL prints one line per keypoint whose SHOT frame is undefined (too few
+  // or coplanar-symmetric neighbours); those are marked invalid below.
+  pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS);
+  const auto surface_pcl = ToPcl(surface);
+  const auto normals_pcl = NormalsToPcl(normals);
+  Eigen::Matrix3Xf kp(3, static_cast<Eigen::Index>(keypoints.size()));
+  for (size_t i = 0; i < keypoints.size(); ++i) kp.col(static_cast<Eigen::Index>(i)) = surface.col(keypoints[i]);
+  const auto keypoints_pcl = ToPcl(kp);
+  const unsigned threads = static_cast<unsigned>(std::max(0, options.threads));
+  const int dim = DescriptorSize(options);
+  out->values.resize(dim, static_cast<Eigen::Index>(keypoints.size()));
+  out->valid.assign(keypoints.size(), 0);
+  if (keypoints.empty()) return Status::Ok();
+
+  if (options.type == DescriptorType::kShot) {
+    pcl::SHOTEstimationOMP<pcl::PointXYZ, pcl::Normal, pcl::SHOT352, pcl::ReferenceFrame> est(
+        threads);
+    est.setRadiusSearch(options.radius);
+    est.setInputCloud(keypoints_pcl);
+    est.setInputNormals(normals_pcl);
+    est.setSearchSurface(surface_pcl);
+    pcl::PointCloud<pcl::SHOT352> shot;
+    est.compute(shot);
+    if (shot.size() != keypoints.size()) {
+      return Internal("SHOT: PCL returned " + std::to_string(shot.size()) + " descriptors for " +
+                      std::to_string(keypoints.size()) + " keypoints");
+    }
+    out->frames.resize(9, static_cast<Eigen::Index>(keypoints.size()));
+    for (size_t i = 0; i < shot.size(); ++i) {
+      const auto c = static_cast<Eigen::Index>(i);
+      out->values.col(c) = Eigen::Map<const Eigen::VectorXf>(shot[i].descriptor, dim);
+      // PCL's rf holds the x, y, z axes one after another (rows of local
+      // from world): as columns of world from local they are the same 9
+      // numbers.
+      out->frames.col(c) = Eigen::Map<const Eigen::Matrix<float, 9, 1>>(shot[i].rf);
+      out->valid[i] = Usable(shot[i].descriptor, dim) && out->frames.col(c).allFinite();
+    }
+  } else {
+    pcl::FPFHEstimationOMP<pcl::PointXYZ, pcl::Normal, pcl::FPFHSignature33> est(threads);
+    est.setRadiusSearch(options.radius);
+    est.setInputCloud(keypoints_pcl);
+    est.setInputNormals(normals_pcl);
+    est.setSearchSurface(surface_pcl);
+    pcl::PointCloud<pcl::FPFHSignature33> fpfh;
+    est.compute(fpfh);
+    if (fpfh.size() != keypoints.size()) {
+      return Internal("FPFH: PCL returned " + std::to_string(fpfh.size()) + " descriptors for " +
+                      std::to_string(keypoints.size()) + " keypoints");
+    }
+    for (size_t i = 0; i < fpfh.size(); ++i) {
+      out->values.col(static_cast<Eigen::Index>(i)) =
+          Eigen::Map<const Eigen::VectorXf>(fpfh[i].histogram, dim);
+      out->valid[i] = Usable(fpfh[i].histogram, dim);
+    }
+  }
+  return Status::Ok();
+}
+
+}  // namespace percept::recognition3d::internal

@@ -1,0 +1,23 @@
+// Private: the descriptors that run on PCL (pcl_descriptors.cc is the only
+// translation unit of percept_recognition3d that includes PCL's feature
+// headers; each such unit costs about 20 s and 1 GB to compile).
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "percept/core/status.h"
+#include "percept/recognition3d/descriptors.h"
+
+namespace percept::recognition3d::internal {
+
+// SHOT (with its frames) or FPFH at `keypoints` (columns of `surface`), both
+// given relative to one local frame in float. `normals` belong to the
+// surface. Fills out->values, out->valid (finite, non-zero histogram) and,
+// for SHOT, out->frames.
+Status ComputePclDescriptors(const Eigen::Matrix3Xf& surface, const Eigen::Matrix3Xf& normals,
+                             const std::vector<int>& keypoints, const DescriptorOptions& options,
+                             Descriptors* out);
+
+}  // namespace percept::recognition3d::internal

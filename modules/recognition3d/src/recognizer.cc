@@ -1,0 +1,801 @@
+#include "percept/recognition3d/recognizer.h"
+
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdint>
+#include <numeric>
+#include <optional>
+#include <string>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include "percept/cloud/filter.h"
+#include "percept/cloud/kdtree.h"
+#include "percept/cloud/normals.h"
+#include "percept/cloud/registration.h"
+#include "percept/core/parallel.h"
+#include "percept/core/strings.h"
+#include "percept/geometry/similarity.h"
+
+namespace percept::recognition3d {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double Seconds(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+bool IsCancelled(const std::function<bool()>& cancelled) { return cancelled && cancelled(); }
+
+Eigen::Matrix4d Rigid(const Eigen::Matrix3d& r, const Eigen::Vector3d& t) {
+  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+  m.topLeftCorner<3, 3>() = r;
+  m.topRightCorner<3, 1>() = t;
+  return m;
+}
+
+// Everything Recognize derives from the models once: the resolved lengths.
+struct Resolved {
+  double diameter = 0;       // the largest model diameter
+  double consensus = 0;
+  double inlier = 0;
+  double scene_keypoint_radius = 0;
+  double max_descriptor_distance = 0;
+};
+
+// A correspondence between a model keypoint and a scene keypoint, with the
+// positions (model local frame, scene local frame).
+struct Corr {
+  Eigen::Vector3d m, s;
+  float distance = 0;
+};
+
+// Geometric-consistency clusters (indices into corrs), largest first.
+std::vector<std::vector<int>> GroupByConsistency(const std::vector<Corr>& corrs, double consensus,
+                                                 double diameter, size_t min_size) {
+  std::vector<int> order(corrs.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int a, int b) { return corrs[a].distance < corrs[b].distance; });
+  Eigen::Matrix3Xd scene_points(3, static_cast<Eigen::Index>(corrs.size()));
+  for (size_t i = 0; i < corrs.size(); ++i) scene_points.col(static_cast<Eigen::Index>(i)) = corrs[i].s;
+  const cloud::KdTree tree(scene_points);
+  std::vector<char> taken(corrs.size(), 0);
+  std::vector<std::vector<int>> clusters;
+  std::vector<int> near;
+  std::vector<double> d2;
+  for (int seed : order) {
+    if (taken[static_cast<size_t>(seed)]) continue;
+    // Only correspondences whose scene point lies within a diameter of the
+    // seed's can belong to the same instance.
+    tree.Radius(corrs[static_cast<size_t>(seed)].s, diameter, &near, &d2);
+    std::sort(near.begin(), near.end(), [&](int a, int b) {
+      return corrs[static_cast<size_t>(a)].distance < corrs[static_cast<size_t>(b)].distance;
+    });
+    std::vector<int> cluster{seed};
+    for (int c : near) {
+      if (c == seed || taken[static_cast<size_t>(c)]) continue;
+      const Corr& cc = corrs[static_cast<size_t>(c)];
+      bool consistent = true;
+      for (int j : cluster) {
+        const Corr& cj = corrs[static_cast<size_t>(j)];
+        if (std::abs((cc.m - cj.m).norm() - (cc.s - cj.s).norm()) >= consensus) {
+          consistent = false;
+          break;
+        }
+      }
+      if (consistent) cluster.push_back(c);
+    }
+    if (cluster.size() >= min_size) {
+      for (int j : cluster) taken[static_cast<size_t>(j)] = 1;
+      clusters.push_back(std::move(cluster));
+    }
+  }
+  std::stable_sort(clusters.begin(), clusters.end(),
+                   [](const auto& a, const auto& b) { return a.size() > b.size(); });
+  return clusters;
+}
+
+// A spherical range image of the scene around the viewpoint: directions
+// within 90 degrees of the scene's mean direction, on a grid of `step`
+// radians (tangent of the angle to the forward axis), each cell keeping the
+// nearest range.
+class RangeImage {
+ public:
+  RangeImage(const Eigen::Matrix3Xd& points, const Eigen::Vector3d& viewpoint, double step)
+      : viewpoint_(viewpoint), step_(step) {
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (Eigen::Index i = 0; i < points.cols(); ++i) {
+      const Eigen::Vector3d d = points.col(i) - viewpoint;
+      const double n = d.norm();
+      if (n > 0) mean += d / n;
+    }
+    const Eigen::Vector3d forward = mean.norm() > 0 ? mean.normalized() : Eigen::Vector3d::UnitZ();
+    frame_ = Eigen::Quaterniond::FromTwoVectors(forward, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    cells_.reserve(static_cast<size_t>(points.cols()));
+    for (Eigen::Index i = 0; i < points.cols(); ++i) {
+      int64_t key;
+      double range;
+      if (!Cell(points.col(i), &key, &range)) continue;
+      auto [it, inserted] = cells_.try_emplace(key, static_cast<float>(range));
+      if (!inserted) it->second = std::min(it->second, static_cast<float>(range));
+    }
+  }
+
+  // The scene's nearest range in the direction of p (and its range); false
+  // when no scene point lies in that cell or its four neighbours.
+  bool SceneRange(const Eigen::Vector3d& p, double* scene_range, double* range) const {
+    int64_t key;
+    if (!Cell(p, &key, range)) return false;
+    auto it = cells_.find(key);
+    if (it != cells_.end()) {
+      *scene_range = it->second;
+      return true;
+    }
+    // Fill single-cell holes from the neighbours.
+    double best = std::numeric_limits<double>::infinity();
+    for (int64_t dk : {int64_t{1}, int64_t{-1}, kStride, -kStride}) {
+      auto n = cells_.find(key + dk);
+      if (n != cells_.end()) best = std::min(best, static_cast<double>(n->second));
+    }
+    if (!std::isfinite(best)) return false;
+    *scene_range = best;
+    return true;
+  }
+
+ private:
+  static constexpr int64_t kStride = int64_t{1} << 32;
+
+  bool Cell(const Eigen::Vector3d& p, int64_t* key, double* range) const {
+    const Eigen::Vector3d d = frame_ * (p - viewpoint_);
+    *range = d.norm();
+    if (!(d.z() > 1e-9)) return false;
+    const auto u = static_cast<int64_t>(std::floor(d.x() / d.z() / step_));
+    const auto v = static_cast<int64_t>(std::floor(d.y() / d.z() / step_));
+    *key = v * kStride + u;
+    return true;
+  }
+
+  Eigen::Vector3d viewpoint_;
+  double step_;
+  Eigen::Matrix3d frame_;
+  std::unordered_map<int64_t, float> cells_;
+};
+
+// The scene once prepared: local positions with normals, its tree, range image.
+struct PreparedScene {
+  PointSet cloud;
+  cloud::KdTree tree;
+  std::vector<int> keypoints;
+  Descriptors descriptors;
+};
+
+struct Hypothesis {
+  Detection detection;
+  std::vector<int> explained;  // scene indices, sorted
+  std::vector<int> clutter;    // scene indices, sorted
+};
+
+// Verification terms of `pose` (model local -> scene local).
+// Without a viewpoint (range == nullptr) a model point counts as facing when
+// scene data lie within `cover` of it.
+Hypothesis Verify(const Model& model, const Eigen::Matrix4d& pose, const PreparedScene& scene,
+                  const RangeImage* range, const Eigen::Vector3d& viewpoint_local, double inlier,
+                  double clutter_radius, double cover) {
+  Hypothesis h;
+  Verification& v = h.detection.verification;
+  const Eigen::Matrix3d r = pose.topLeftCorner<3, 3>();
+  const Eigen::Vector3d t = pose.topRightCorner<3, 1>();
+  const PointSet& surface = model.surface;
+  v.model_points = surface.size();
+  const double inlier2 = inlier * inlier;
+  const double near2 = 9 * inlier2;
+  const double search2 = range ? near2 : std::max(near2, cover * cover);
+  double nn_sum = 0;
+  size_t nn_count = 0;
+  std::vector<int> idx;
+  std::vector<double> d2;
+  std::vector<int> explained, clutter;
+  for (size_t i = 0; i < surface.size(); ++i) {
+    const auto c = static_cast<Eigen::Index>(i);
+    const Eigen::Vector3d p = r * surface.positions.col(c) + t;
+    double nn2 = 0;
+    const int nn = scene.tree.Nearest(p, search2, &nn2);
+    if (nn >= 0 && nn2 <= near2) {
+      nn_sum += std::sqrt(nn2);
+      ++nn_count;
+    }
+    if (nn >= 0 && nn2 <= inlier2) {
+      scene.tree.Radius(p, inlier, &idx, &d2);
+      explained.insert(explained.end(), idx.begin(), idx.end());
+    }
+    if (!range) {
+      if (nn < 0) continue;  // no scene data near: not judged
+      ++v.facing;
+      ++(nn2 <= inlier2 ? v.supported : v.unseen);
+      continue;
+    }
+    const Eigen::Vector3d n = r * surface.normals.col(c).cast<double>();
+    if (!n.allFinite() || !(n.dot(viewpoint_local - p) > 0)) continue;
+    ++v.facing;
+    if (nn >= 0 && nn2 <= inlier2) {
+      ++v.supported;
+      continue;
+    }
+    double scene_range = 0, model_range = 0;
+    if (!range->SceneRange(p, &scene_range, &model_range)) {
+      ++v.unseen;
+    } else if (scene_range < model_range - inlier) {
+      ++v.occluded;
+    } else if (scene_range > model_range + inlier) {
+      ++v.violating;
+    } else {
+      ++v.unseen;  // the scene is at that range, but not here: a lateral miss
+    }
+  }
+  const size_t judged = v.supported + v.violating + v.unseen;
+  v.support = judged ? static_cast<double>(v.supported) / static_cast<double>(judged) : 0.0;
+  v.violation = judged ? static_cast<double>(v.violating) / static_cast<double>(judged) : 0.0;
+  v.mean_nn_distance = nn_count ? nn_sum / static_cast<double>(nn_count) : 0.0;
+  std::sort(explained.begin(), explained.end());
+  explained.erase(std::unique(explained.begin(), explained.end()), explained.end());
+  // Smooth clutter (after Aldoma et al.): scene points within clutter_radius
+  // of an explained point, on the same smooth surface (normals within 30
+  // degrees, either side), that the hypothesis does not explain. A model
+  // laid into a wall or a table explains part of it and leaves the rest of
+  // that surface as clutter; a right pose leaves little.
+  std::vector<char> is_explained(scene.cloud.size(), 0);
+  for (int e : explained) is_explained[static_cast<size_t>(e)] = 1;
+  std::vector<char> is_clutter(scene.cloud.size(), 0);
+  constexpr float kSmoothCos = 0.866f;
+  const size_t step = std::max<size_t>(1, explained.size() / 1000);
+  for (size_t k = 0; k < explained.size(); k += step) {
+    const int e = explained[k];
+    const Eigen::Vector3f ne = scene.cloud.normals.col(e);
+    scene.tree.Radius(scene.cloud.positions.col(e), clutter_radius, &idx, &d2);
+    for (int q : idx) {
+      if (is_explained[static_cast<size_t>(q)] || is_clutter[static_cast<size_t>(q)]) continue;
+      if (std::abs(scene.cloud.normals.col(q).dot(ne)) > kSmoothCos) {
+        is_clutter[static_cast<size_t>(q)] = 1;
+        clutter.push_back(q);
+      }
+    }
+  }
+  std::sort(clutter.begin(), clutter.end());
+  std::vector<int> clutter_only = std::move(clutter);
+  v.explained = explained.size();
+  v.clutter = clutter_only.size();
+  h.explained = std::move(explained);
+  h.clutter = std::move(clutter_only);
+  h.detection.score = v.facing ? static_cast<double>(v.supported) / static_cast<double>(v.facing) : 0.0;
+  return h;
+}
+
+// Greedy global verification: the subset of `hyps` (indices) that lowers
+// -explained + overlap_weight * twice-explained + clutter_weight * clutter.
+std::vector<int> GlobalVerification(const std::vector<Hypothesis>& hyps, std::vector<int> candidates,
+                                    size_t scene_points, double overlap_weight,
+                                    double clutter_weight) {
+  std::vector<int> explained_count(scene_points, 0);
+  std::vector<int> clutter_count(scene_points, 0);
+  // Cost change of adding (+1) or removing (-1) hypothesis h.
+  auto delta = [&](const Hypothesis& h, int sign) {
+    double d = 0;
+    for (int s : h.explained) {
+      const int before = explained_count[static_cast<size_t>(s)];
+      const int after = before + sign;
+      // -1 per point explained at least once, +overlap per extra explanation;
+      // a clutter point of another hypothesis that h explains stops being clutter.
+      d += -((after > 0) - (before > 0)) +
+           overlap_weight * (std::max(0, after - 1) - std::max(0, before - 1));
+      if (clutter_count[static_cast<size_t>(s)] > 0) {
+        d += clutter_weight * clutter_count[static_cast<size_t>(s)] *
+             (((after > 0) ? 0 : 1) - ((before > 0) ? 0 : 1));
+      }
+    }
+    for (int s : h.clutter) {
+      if (explained_count[static_cast<size_t>(s)] == 0) d += clutter_weight * sign;
+    }
+    return d;
+  };
+  auto apply = [&](const Hypothesis& h, int sign) {
+    for (int s : h.explained) explained_count[static_cast<size_t>(s)] += sign;
+    for (int s : h.clutter) clutter_count[static_cast<size_t>(s)] += sign;
+  };
+  std::stable_sort(candidates.begin(), candidates.end(), [&](int a, int b) {
+    return hyps[static_cast<size_t>(a)].explained.size() > hyps[static_cast<size_t>(b)].explained.size();
+  });
+  std::vector<int> selected;
+  for (int c : candidates) {
+    if (delta(hyps[static_cast<size_t>(c)], +1) < 0) {
+      apply(hyps[static_cast<size_t>(c)], +1);
+      selected.push_back(c);
+    }
+  }
+  bool changed = true;
+  while (changed) {
+    changed = false;
+    for (size_t i = 0; i < selected.size(); ++i) {
+      const Hypothesis& h = hyps[static_cast<size_t>(selected[i])];
+      if (delta(h, -1) < 0) {
+        apply(h, -1);
+        selected.erase(selected.begin() + static_cast<std::ptrdiff_t>(i));
+        changed = true;
+        break;
+      }
+    }
+  }
+  return selected;
+}
+
+
+// Flips each normal to point away from the centroid of the points around it
+// (the 3 x 3 x 3 cells of size `cell` around its own): outward on objects.
+void OrientOutward(PointSet* cloud, double cell) {
+  struct Sum {
+    Eigen::Vector3d p = Eigen::Vector3d::Zero();
+    double n = 0;
+  };
+  std::unordered_map<int64_t, Sum> cells;
+  auto key = [&](const Eigen::Vector3d& p, int dx, int dy, int dz) {
+    const int64_t x = static_cast<int64_t>(std::floor(p.x() / cell)) + dx;
+    const int64_t y = static_cast<int64_t>(std::floor(p.y() / cell)) + dy;
+    const int64_t z = static_cast<int64_t>(std::floor(p.z() / cell)) + dz;
+    return (x & 0x1FFFFF) | ((y & 0x1FFFFF) << 21) | ((z & 0x1FFFFF) << 42);
+  };
+  for (Eigen::Index i = 0; i < cloud->positions.cols(); ++i) {
+    Sum& s = cells[key(cloud->positions.col(i), 0, 0, 0)];
+    s.p += cloud->positions.col(i);
+    s.n += 1;
+  }
+  for (Eigen::Index i = 0; i < cloud->positions.cols(); ++i) {
+    const Eigen::Vector3d p = cloud->positions.col(i);
+    Sum total;
+    for (int dx = -1; dx <= 1; ++dx) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dz = -1; dz <= 1; ++dz) {
+          auto it = cells.find(key(p, dx, dy, dz));
+          if (it == cells.end()) continue;
+          total.p += it->second.p;
+          total.n += it->second.n;
+        }
+      }
+    }
+    const Eigen::Vector3d centroid = total.p / total.n;
+    if (cloud->normals.col(i).cast<double>().dot(p - centroid) < 0) cloud->normals.col(i) *= -1.0f;
+  }
+}
+
+}  // namespace
+
+Status ModelOptions::Check() const {
+  auto length = [](const char* name, double v) -> Status {
+    if (!(v >= 0) || !std::isfinite(v)) {
+      return InvalidArgument(std::string("model: ") + name +
+                             " must be a finite length >= 0 (0 = from the model diameter), got " +
+                             FormatNumber(v));
+    }
+    return Status::Ok();
+  };
+  PERCEPT_RETURN_IF_ERROR(length("voxel", voxel));
+  PERCEPT_RETURN_IF_ERROR(length("keypoint_radius", keypoint_radius));
+  PERCEPT_RETURN_IF_ERROR(length("descriptor_radius", descriptor_radius));
+  if (normal_neighbors < 3) {
+    return InvalidArgument("model: normal_neighbors must be >= 3, got " +
+                           std::to_string(normal_neighbors));
+  }
+  if (threads < 0) return InvalidArgument("model: threads must be >= 0 (0 = all cores)");
+  return Status::Ok();
+}
+
+Status RecognitionOptions::Check() const {
+  auto length = [](const char* name, double v) -> Status {
+    if (!(v >= 0) || !std::isfinite(v)) {
+      return InvalidArgument(std::string("recognition: ") + name +
+                             " must be a finite length >= 0 (0 = automatic), got " +
+                             FormatNumber(v));
+    }
+    return Status::Ok();
+  };
+  PERCEPT_RETURN_IF_ERROR(length("scene_voxel", scene_voxel));
+  PERCEPT_RETURN_IF_ERROR(length("scene_keypoint_radius", scene_keypoint_radius));
+  PERCEPT_RETURN_IF_ERROR(length("consensus_size", consensus_size));
+  PERCEPT_RETURN_IF_ERROR(length("inlier_distance", inlier_distance));
+  PERCEPT_RETURN_IF_ERROR(matching.Check());
+  if (normal_neighbors < 3) {
+    return InvalidArgument("recognition: normal_neighbors must be >= 3, got " +
+                           std::to_string(normal_neighbors));
+  }
+  if (viewpoint && !viewpoint->allFinite()) {
+    return InvalidArgument("recognition: the viewpoint must be finite");
+  }
+  if (min_cluster_size < 3) {
+    return InvalidArgument("recognition: min_cluster_size must be >= 3 (a rigid pose needs 3), got " +
+                           std::to_string(min_cluster_size));
+  }
+  if (max_hypotheses_per_model < 1) {
+    return InvalidArgument("recognition: max_hypotheses_per_model must be >= 1");
+  }
+  if (icp_iterations < 1) return InvalidArgument("recognition: icp_iterations must be >= 1");
+  if (!(min_support >= 0 && min_support <= 1) || !(max_violation >= 0 && max_violation <= 1)) {
+    return InvalidArgument("recognition: min_support and max_violation must be in [0, 1], got " +
+                           FormatNumber(min_support) + " and " + FormatNumber(max_violation));
+  }
+  if (!(overlap_weight >= 0) || !(clutter_weight >= 0) || !std::isfinite(overlap_weight) ||
+      !std::isfinite(clutter_weight)) {
+    return InvalidArgument("recognition: overlap_weight and clutter_weight must be finite and >= 0");
+  }
+  if (threads < 0) return InvalidArgument("recognition: threads must be >= 0 (0 = all cores)");
+  return Status::Ok();
+}
+
+double CloudDiameter(const PointSet& cloud) {
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  size_t n = 0;
+  for (Eigen::Index i = 0; i < cloud.positions.cols(); ++i) {
+    if (!cloud.positions.col(i).allFinite()) continue;
+    centroid += cloud.positions.col(i);
+    ++n;
+  }
+  if (n < 2) return 0;
+  centroid /= static_cast<double>(n);
+  auto farthest = [&](const Eigen::Vector3d& from, double* dist) {
+    Eigen::Index best = -1;
+    double best_d = -1;
+    for (Eigen::Index i = 0; i < cloud.positions.cols(); ++i) {
+      if (!cloud.positions.col(i).allFinite()) continue;
+      const double d = (cloud.positions.col(i) - from).squaredNorm();
+      if (d > best_d) {
+        best_d = d;
+        best = i;
+      }
+    }
+    *dist = std::sqrt(best_d);
+    return best;
+  };
+  double d = 0;
+  const Eigen::Index a = farthest(centroid, &d);
+  farthest(cloud.positions.col(a), &d);
+  return d;
+}
+
+StatusOr<Model> BuildModel(const std::string& name, const PointSet& points,
+                           const ModelOptions& options) {
+  PERCEPT_RETURN_IF_ERROR(options.Check());
+  PERCEPT_RETURN_IF_ERROR(points.Check());
+  const PointSet finite = cloud::RemoveNonFinite(points);
+  if (finite.size() < 10) {
+    return FailedPrecondition("model '" + name + "': " + std::to_string(finite.size()) +
+                              " finite points; a model needs at least 10");
+  }
+  Model model;
+  model.name = name;
+  model.diameter = CloudDiameter(finite);
+  if (!(model.diameter > 0)) {
+    return FailedPrecondition("model '" + name + "': all points coincide (diameter 0)");
+  }
+  ModelOptions& o = model.options;
+  o = options;
+  const double d = model.diameter;
+  if (o.voxel == 0) o.voxel = d / 100;
+  if (o.keypoint_radius == 0) o.keypoint_radius = d / 20;
+  if (o.descriptor_radius == 0) o.descriptor_radius = d / 5;
+  PERCEPT_ASSIGN_OR_RETURN(model.surface, cloud::VoxelDownsample(finite, o.voxel));
+  model.centroid = Eigen::Vector3d(model.surface.positions.rowwise().mean()) + model.surface.origin;
+  if (!model.surface.HasNormals()) {
+    const Eigen::Vector3d centroid = model.surface.positions.rowwise().mean();
+    cloud::NormalOptions no;
+    no.k = o.normal_neighbors;
+    no.viewpoint = centroid + model.surface.origin;
+    no.threads = o.threads;
+    PERCEPT_RETURN_IF_ERROR(cloud::EstimateNormals(&model.surface, no));
+    model.surface.normals *= -1.0f;  // away from the centroid
+  }
+  KeypointOptions ko;
+  ko.method = o.keypoints;
+  ko.radius = o.keypoint_radius;
+  ko.threads = o.threads;
+  PERCEPT_ASSIGN_OR_RETURN(model.keypoints, DetectKeypoints(model.surface, ko));
+  DescriptorOptions dop;
+  dop.type = o.descriptor;
+  dop.radius = o.descriptor_radius;
+  dop.threads = o.threads;
+  PERCEPT_ASSIGN_OR_RETURN(model.descriptors,
+                           ComputeDescriptors(model.surface, model.keypoints, dop));
+  if (model.descriptors.NumValid() < 3) {
+    return FailedPrecondition(
+        "model '" + name + "': only " + std::to_string(model.descriptors.NumValid()) + " of " +
+        std::to_string(model.keypoints.size()) + " keypoints have a valid " +
+        DescriptorTypeName(o.descriptor) + " descriptor: the model (" +
+        std::to_string(model.surface.size()) + " points after voxel " + FormatNumber(o.voxel) +
+        " m, diameter " + FormatNumber(d) + " m) has fewer points than the descriptor radius " +
+        FormatNumber(o.descriptor_radius) + " m needs (at least " +
+        std::to_string(dop.min_neighbors) + " within it at 3 keypoints)");
+  }
+  return model;
+}
+
+double CentreError(const Eigen::Matrix4d& estimate, const Eigen::Matrix4d& truth,
+                   const Eigen::Vector3d& centre) {
+  const Eigen::Vector4d c(centre.x(), centre.y(), centre.z(), 1.0);
+  return (estimate * c - truth * c).head<3>().norm();
+}
+
+bool IsCorrectPose(const Eigen::Matrix4d& estimate, const Eigen::Matrix4d& truth, double diameter,
+                   const Eigen::Vector3d& centre, double max_rotation_deg,
+                   double max_translation_fraction) {
+  return cloud::RotationErrorDeg(estimate, truth) < max_rotation_deg &&
+         CentreError(estimate, truth, centre) < max_translation_fraction * diameter;
+}
+
+StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vector<Model>& models,
+                                      const RecognitionOptions& options) {
+  PERCEPT_RETURN_IF_ERROR(options.Check());
+  const auto start = Clock::now();
+  if (models.empty()) return InvalidArgument("recognition: no models given");
+  for (const Model& m : models) {
+    if (m.descriptors.type != models[0].descriptors.type ||
+        m.options.descriptor_radius != models[0].options.descriptor_radius) {
+      return InvalidArgument("recognition: models '" + models[0].name + "' and '" + m.name +
+                             "' were built with different descriptors (" +
+                             DescriptorTypeName(models[0].descriptors.type) + " r=" +
+                             FormatNumber(models[0].options.descriptor_radius) + " against " +
+                             DescriptorTypeName(m.descriptors.type) + " r=" +
+                             FormatNumber(m.options.descriptor_radius) + ")");
+    }
+  }
+  RecognitionResult result;
+  PERCEPT_RETURN_IF_ERROR(scene_in.Check());
+  PointSet scene_cloud = cloud::RemoveNonFinite(scene_in);
+  if (scene_cloud.empty()) {
+    return FailedPrecondition("recognition: the scene is empty (" + std::to_string(scene_in.size()) +
+                              " points, none finite)");
+  }
+  if (options.scene_voxel > 0) {
+    PERCEPT_ASSIGN_OR_RETURN(scene_cloud, cloud::VoxelDownsample(scene_cloud, options.scene_voxel));
+  }
+  result.scene_points = scene_cloud.size();
+
+  Resolved res;
+  for (const Model& m : models) res.diameter = std::max(res.diameter, m.diameter);
+  res.consensus = options.consensus_size > 0 ? options.consensus_size : res.diameter / 20;
+  res.inlier = options.inlier_distance > 0 ? options.inlier_distance : 2 * models[0].options.voxel;
+  res.scene_keypoint_radius = options.scene_keypoint_radius > 0 ? options.scene_keypoint_radius
+                                                                : models[0].options.keypoint_radius;
+  res.max_descriptor_distance = options.matching.max_distance;
+  if (res.max_descriptor_distance == 0 && models[0].descriptors.type == DescriptorType::kShot) {
+    res.max_descriptor_distance = 0.5;  // PCL's tutorial: squared distance 0.25
+  }
+
+  // Units: a scene whose extent is far from the models' size.
+  {
+    const Eigen::Vector3d lo = scene_cloud.positions.rowwise().minCoeff();
+    const Eigen::Vector3d hi = scene_cloud.positions.rowwise().maxCoeff();
+    const double extent = (hi - lo).norm();
+    if (extent > 300 * res.diameter || extent < res.diameter / 30) {
+      result.warnings.push_back(
+          "the scene's extent (" + FormatNumber(extent) + ") is " +
+          FormatNumber(extent / res.diameter) + " times the largest model diameter (" +
+          FormatNumber(res.diameter) + "): are scene and models in the same units?");
+    }
+  }
+
+  // The scene: normals, keypoints, descriptors.
+  const auto scene_start = Clock::now();
+  PreparedScene scene;
+  scene.cloud = std::move(scene_cloud);
+  const Eigen::Vector3d viewpoint_local =
+      options.viewpoint ? Eigen::Vector3d(*options.viewpoint - scene.cloud.origin)
+                        : Eigen::Vector3d::Zero();
+  {
+    cloud::NormalOptions no;
+    no.k = options.normal_neighbors;
+    no.viewpoint = options.viewpoint;
+    no.threads = options.threads;
+    PERCEPT_RETURN_IF_ERROR(cloud::EstimateNormals(&scene.cloud, no));
+    if (!options.viewpoint) OrientOutward(&scene.cloud, res.diameter / 4);
+  }
+  scene.tree = cloud::KdTree(scene.cloud.positions, 12, options.threads);
+  KeypointOptions ko;
+  ko.method = models[0].options.keypoints;
+  ko.radius = res.scene_keypoint_radius;
+  ko.threads = options.threads;
+  PERCEPT_ASSIGN_OR_RETURN(scene.keypoints, DetectKeypoints(scene.cloud, ko));
+  DescriptorOptions dop;
+  dop.type = models[0].descriptors.type;
+  dop.radius = models[0].options.descriptor_radius;
+  dop.threads = options.threads;
+  PERCEPT_ASSIGN_OR_RETURN(scene.descriptors,
+                           ComputeDescriptors(scene.cloud, scene.keypoints, dop));
+  result.scene_keypoints = scene.keypoints.size();
+  result.scene_descriptors = scene.descriptors.NumValid();
+  result.time_scene_s = Seconds(scene_start);
+  if (IsCancelled(options.cancelled)) return Cancelled("recognition cancelled");
+
+  // The median range sets the angular step of the range image: two model
+  // voxels at that range.
+  std::vector<double> ranges;
+  for (size_t i = 0; i < scene.cloud.size(); i += std::max<size_t>(1, scene.cloud.size() / 4096)) {
+    ranges.push_back((scene.cloud.positions.col(static_cast<Eigen::Index>(i)) - viewpoint_local).norm());
+  }
+  std::nth_element(ranges.begin(), ranges.begin() + static_cast<std::ptrdiff_t>(ranges.size() / 2),
+                   ranges.end());
+  const double median_range = std::max(ranges[ranges.size() / 2], 1e-9);
+  std::optional<RangeImage> range_image;
+  if (options.viewpoint) {
+    range_image.emplace(scene.cloud.positions, viewpoint_local,
+                        2 * models[0].options.voxel / median_range);
+  }
+
+  std::vector<Hypothesis> hyps;
+  for (size_t mi = 0; mi < models.size(); ++mi) {
+    const Model& model = models[mi];
+    const auto match_start = Clock::now();
+    MatchOptions mo = options.matching;
+    mo.max_distance = res.max_descriptor_distance;
+    mo.threads = options.threads;
+    PERCEPT_ASSIGN_OR_RETURN(std::vector<DescriptorMatch> matches,
+                             MatchDescriptors(model.descriptors, scene.descriptors, mo));
+    result.correspondences.push_back(matches.size());
+    result.time_match_s += Seconds(match_start);
+
+    const auto hyp_start = Clock::now();
+    std::vector<Corr> corrs;
+    corrs.reserve(matches.size());
+    for (const DescriptorMatch& m : matches) {
+      corrs.push_back({model.surface.positions.col(model.keypoints[static_cast<size_t>(m.model)]),
+                       scene.cloud.positions.col(scene.keypoints[static_cast<size_t>(m.scene)]),
+                       m.distance});
+    }
+    const cloud::KdTree model_tree(model.surface.positions);
+    std::vector<std::vector<int>> clusters =
+        GroupByConsistency(corrs, res.consensus, model.diameter,
+                           static_cast<size_t>(options.min_cluster_size));
+    if (clusters.size() > static_cast<size_t>(options.max_hypotheses_per_model)) {
+      clusters.resize(static_cast<size_t>(options.max_hypotheses_per_model));
+    }
+    // Poses of the clusters, in parallel: RANSAC + ICP on a crop of the scene.
+    std::vector<Hypothesis> model_hyps(clusters.size());
+    std::vector<char> ok(clusters.size(), 0);
+    const int workers = ResolveThreads(options.threads, clusters.size());
+    PERCEPT_RETURN_IF_ERROR(ParallelFor(clusters.size(), workers, [&](size_t ci, int) {
+      if (IsCancelled(options.cancelled)) return Cancelled("recognition cancelled");
+      const std::vector<int>& cluster = clusters[ci];
+      std::vector<Eigen::Vector3d> src, dst;
+      for (int c : cluster) {
+        src.push_back(corrs[static_cast<size_t>(c)].m);
+        dst.push_back(corrs[static_cast<size_t>(c)].s);
+      }
+      geometry::RobustSim3Options ro;
+      ro.max_error = res.consensus;
+      ro.estimate_scale = false;
+      ro.ransac.seed = options.seed + ci;
+      ro.ransac.max_iterations = 2000;
+      auto fit = geometry::EstimateSim3Robust(src, dst, ro);
+      if (!fit.ok() || fit->num_inliers < 3) return Status::Ok();
+      // Local frames: model local -> scene local.
+      Eigen::Matrix4d pose = Rigid(fit->sim3.rotation.toRotationMatrix(), fit->sim3.translation);
+      Detection det;
+      det.correspondences = cluster.size();
+      det.ransac_inliers = fit->num_inliers;
+      if (options.refine_icp) {
+        // The scene around the hypothesis (within a diameter of its centre).
+        const Eigen::Vector3d centre =
+            pose.topLeftCorner<3, 3>() * model.surface.positions.rowwise().mean() +
+            pose.topRightCorner<3, 1>();
+        std::vector<int> ball, near;
+        std::vector<double> d2;
+        scene.tree.Radius(centre, model.diameter, &ball, &d2);
+        // Of those, the ones within the consensus size of the posed model.
+        const Eigen::Matrix3d rt = pose.topLeftCorner<3, 3>().transpose();
+        const Eigen::Vector3d t = pose.topRightCorner<3, 1>();
+        const double reach2 = res.consensus * res.consensus;
+        for (int q : ball) {
+          double nn2 = 0;
+          if (model_tree.Nearest(rt * (scene.cloud.positions.col(q) - t), reach2, &nn2) >= 0) {
+            near.push_back(q);
+          }
+        }
+        if (near.size() >= 3) {
+          // Scene onto model: every scene point of the instance has its
+          // counterpart on the (complete) model, while the model's hidden
+          // side has none in the scene and would pull a model-onto-scene
+          // ICP off; Tukey's kernel drops the crop's background.
+          PointSet crop;
+          crop.positions.resize(3, static_cast<Eigen::Index>(near.size()));
+          for (size_t k = 0; k < near.size(); ++k) {
+            crop.positions.col(static_cast<Eigen::Index>(k)) = scene.cloud.positions.col(near[k]);
+          }
+          PointSet target;
+          target.positions = model.surface.positions;
+          target.normals = model.surface.normals;
+          cloud::IcpOptions io;
+          io.method = cloud::IcpMethod::kPointToPlane;
+          io.kernel = cloud::RobustKernel::kTukey;
+          io.max_correspondence_distance = 2 * res.inlier;
+          io.voxel_levels = {res.consensus / 2, 0};
+          io.max_iterations = options.icp_iterations;
+          io.min_fitness = 0;
+          io.threads = 1;
+          auto icp = cloud::Icp(crop, target, pose.inverse(), io);
+          if (icp.ok()) {
+            pose = icp->transformation.inverse();
+            det.icp_fitness = icp->fitness;
+            det.icp_rmse = icp->inlier_rmse;
+          }
+        }
+      }
+      Hypothesis h = Verify(model, pose, scene, range_image ? &*range_image : nullptr,
+                            viewpoint_local, res.inlier, model.diameter / 8, res.diameter / 10);
+      Detection& d = h.detection;
+      d.model = model.name;
+      d.model_index = static_cast<int>(mi);
+      d.correspondences = det.correspondences;
+      d.ransac_inliers = det.ransac_inliers;
+      d.icp_fitness = det.icp_fitness;
+      d.icp_rmse = det.icp_rmse;
+      // World coordinates: p_scene_world = R (p_model_world - model origin)
+      // + t + scene origin.
+      const Eigen::Matrix3d r = pose.topLeftCorner<3, 3>();
+      d.pose = Rigid(r, pose.topRightCorner<3, 1>() + scene.cloud.origin - r * model.surface.origin);
+      d.passed = d.verification.support >= options.min_support &&
+                 d.verification.violation <= options.max_violation;
+      model_hyps[ci] = std::move(h);
+      ok[ci] = 1;
+      return Status::Ok();
+    }));
+    // One hypothesis per instance: of poses that agree (5 degrees, a tenth of
+    // the diameter) the best supported stays.
+    std::vector<int> order;
+    for (size_t ci = 0; ci < clusters.size(); ++ci) {
+      if (ok[ci]) order.push_back(static_cast<int>(ci));
+    }
+    std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
+      return model_hyps[static_cast<size_t>(a)].detection.verification.supported >
+             model_hyps[static_cast<size_t>(b)].detection.verification.supported;
+    });
+    std::vector<int> kept;
+    for (int ci : order) {
+      Hypothesis& h = model_hyps[static_cast<size_t>(ci)];
+      bool duplicate = false;
+      for (int k : kept) {
+        if (IsCorrectPose(h.detection.pose, model_hyps[static_cast<size_t>(k)].detection.pose,
+                          model.diameter, model.centroid)) {
+          duplicate = true;
+          break;
+        }
+      }
+      if (duplicate) continue;
+      kept.push_back(ci);
+      hyps.push_back(std::move(h));
+    }
+    result.time_hypotheses_s += Seconds(hyp_start);
+  }
+
+  const auto verify_start = Clock::now();
+  std::vector<int> candidates;
+  for (size_t i = 0; i < hyps.size(); ++i) {
+    if (hyps[i].detection.passed) candidates.push_back(static_cast<int>(i));
+  }
+  std::vector<int> selected =
+      options.global_verification
+          ? GlobalVerification(hyps, candidates, scene.cloud.size(), options.overlap_weight,
+                               options.clutter_weight)
+          : candidates;
+  for (int s : selected) hyps[static_cast<size_t>(s)].detection.accepted = true;
+  for (Hypothesis& h : hyps) {
+    (h.detection.accepted ? result.detections : result.rejected).push_back(std::move(h.detection));
+  }
+  auto by_score = [](const Detection& a, const Detection& b) { return a.score > b.score; };
+  std::stable_sort(result.detections.begin(), result.detections.end(), by_score);
+  std::stable_sort(result.rejected.begin(), result.rejected.end(), by_score);
+  result.time_verify_s = Seconds(verify_start);
+  result.time_s = Seconds(start);
+  return result;
+}
+
+}  // namespace percept::recognition3d

@@ -1,0 +1,165 @@
+// recognize_3d: a scene cloud + model files -> detections.json (model, 4x4
+// model -> scene pose, score, inliers, verification terms) and
+// scene_detections.ply (the scene in grey, each detection's posed model in
+// a colour). The local pipeline of percept/recognition3d/recognizer.h.
+#include <spdlog/spdlog.h>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "percept/cloud/filter.h"
+#include "percept/cloud/io.h"
+#include "percept/core/atomic_file.h"
+#include "percept/recognition3d/model_io.h"
+#include "percept/recognition3d/recognizer.h"
+#include "percept/stages/recognition3d.h"
+
+namespace percept::stages {
+namespace {
+
+namespace fs = std::filesystem;
+using nlohmann::json;
+using pipeline::ParamSpec;
+
+Status Run(pipeline::StageContext& ctx) {
+  const json& p = ctx.params();
+  cloud::ReadCloudOptions read;
+  read.drop_non_finite = false;
+  PERCEPT_ASSIGN_OR_RETURN(PointSet scene, cloud::ReadCloud(ctx.InputPath("cloud"), read));
+  PERCEPT_ASSIGN_OR_RETURN(cloud::Units units, cloud::UnitsFromName(p["units"]));
+  PERCEPT_ASSIGN_OR_RETURN(std::vector<std::string> files,
+                           recognition3d::ModelFiles(p["models"].get<std::string>()));
+  recognition3d::ModelOptions mo;
+  PERCEPT_ASSIGN_OR_RETURN(mo.descriptor,
+                           recognition3d::DescriptorTypeFromName(p["descriptor"]));
+  PERCEPT_ASSIGN_OR_RETURN(mo.keypoints, recognition3d::KeypointMethodFromName(p["keypoints"]));
+  mo.voxel = p["model_voxel"];
+  mo.keypoint_radius = p["keypoint_radius"];
+  mo.descriptor_radius = p["descriptor_radius"];
+  mo.threads = ctx.threads();
+  std::vector<recognition3d::Model> models;
+  std::vector<std::string> warnings;
+  for (const std::string& file : files) {
+    PERCEPT_ASSIGN_OR_RETURN(PointSet points, recognition3d::LoadModelPoints(file, units, &warnings));
+    const std::string name = fs::path(file).stem().string();
+    auto model = recognition3d::BuildModel(name, points, mo);
+    if (!model.ok()) return model.status().WithContext(file);
+    spdlog::info("recognize_3d: model {}: {} surface points, {} keypoints, {} descriptors, "
+                 "diameter {:.4g} m",
+                 name, model->surface.size(), model->keypoints.size(),
+                 model->descriptors.NumValid(), model->diameter);
+    models.push_back(std::move(*model));
+  }
+  recognition3d::RecognitionOptions ro;
+  if (p["orientation"] == "outward") {
+    ro.viewpoint.reset();
+  } else {
+    const json& v = p["viewpoint"];
+    ro.viewpoint = Eigen::Vector3d(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+  }
+  ro.scene_voxel = p["scene_voxel"];
+  ro.scene_keypoint_radius = p["scene_keypoint_radius"];
+  ro.consensus_size = p["consensus_size"];
+  ro.min_cluster_size = static_cast<int>(p["min_cluster_size"]);
+  ro.inlier_distance = p["inlier_distance"];
+  ro.min_support = p["min_support"];
+  ro.max_violation = p["max_violation"];
+  ro.refine_icp = p["icp"];
+  ro.global_verification = p["global_verification"];
+  ro.seed = ctx.seed();
+  ro.threads = ctx.threads();
+  ro.cancelled = [&ctx] { return ctx.Cancelled(); };
+  PERCEPT_ASSIGN_OR_RETURN(recognition3d::RecognitionResult result,
+                           recognition3d::Recognize(scene, models, ro));
+  for (const std::string& w : warnings) result.warnings.push_back(w);
+  for (const std::string& w : result.warnings) spdlog::warn("recognize_3d: {}", w);
+
+  json doc = recognition3d::DetectionsJson(result, models);
+  PERCEPT_RETURN_IF_ERROR(
+      WriteFileAtomic(ctx.output_dir() + "/detections.json", doc.dump(2) + "\n"));
+  ctx.AddOutput("detections", "detections.json");
+  if (p["ply"]) {
+    const PointSet overlay = recognition3d::OverlayCloud(
+        cloud::RemoveNonFinite(scene), models, result.detections);
+    PERCEPT_RETURN_IF_ERROR(cloud::WriteCloud(ctx.output_dir() + "/scene_detections.ply", overlay));
+    ctx.AddOutput("cloud", "scene_detections.ply");
+  }
+  auto& m = ctx.metrics();
+  m["models"] = models.size();
+  m["detections"] = result.detections.size();
+  m["hypotheses"] = result.detections.size() + result.rejected.size();
+  m["scene_points"] = result.scene_points;
+  m["scene_keypoints"] = result.scene_keypoints;
+  m["correspondences"] = result.correspondences;
+  m["time_s"] = doc["time_s"];
+  json found = json::array();
+  for (const auto& d : result.detections) found.push_back({{"model", d.model}, {"score", d.score}});
+  m["found"] = found;
+  spdlog::info("recognize_3d: {} detections of {} hypotheses in {:.2f} s", result.detections.size(),
+               result.detections.size() + result.rejected.size(), result.time_s);
+  return Status::Ok();
+}
+
+pipeline::StageDef Recognize3dStage() {
+  pipeline::StageDef def;
+  def.type = "recognize_3d";
+  def.module = "recognition3d";
+  def.version = 1;
+  def.summary =
+      "rigid models in a scene cloud: keypoints, local descriptors, geometric consistency, "
+      "RANSAC + ICP poses, hypothesis verification";
+  def.params = {
+      ParamSpec::Path("models", pipeline::PathKind::kExistingPath).Required().Doc(
+          "a model file or a folder of them (meshes .ply .obj .stl .off; clouds .ply .pcd .xyz)"),
+      ParamSpec::Enum("units", "m", {"m", "cm", "mm"}).Doc("units of the model files"),
+      ParamSpec::Enum("descriptor", "shot", {"shot", "fpfh", "spin"}).Doc(
+          "local descriptor: SHOT (352), FPFH (33) or spin images (153)"),
+      ParamSpec::Enum("keypoints", "uniform", {"uniform", "iss"}).Doc(
+          "keypoints: uniform sampling or intrinsic shape signatures"),
+      ParamSpec::Double("model_voxel", 0).Range(0, 1e3).Doc(
+          "model surface voxel in metres; 0: diameter / 100"),
+      ParamSpec::Double("keypoint_radius", 0).Range(0, 1e3).Doc(
+          "keypoint cell (ISS: salient radius) in metres; 0: diameter / 20"),
+      ParamSpec::Double("descriptor_radius", 0).Range(0, 1e3).Doc(
+          "descriptor support radius in metres; 0: diameter / 5"),
+      ParamSpec::Double("scene_voxel", 0).Range(0, 1e3).Doc(
+          "downsample the scene first (metres); 0: no"),
+      ParamSpec::Double("scene_keypoint_radius", 0).Range(0, 1e3).Doc(
+          "scene keypoint cell in metres; 0: the models' keypoint radius"),
+      ParamSpec::Enum("orientation", "viewpoint", {"viewpoint", "outward"}).Doc(
+          "scene normals face `viewpoint` (one sensor), or point outward (fused scenes)"),
+      ParamSpec::DoubleList("viewpoint").Items(3, 3).Doc(
+          "the sensor position in scene coordinates (default: the origin)"),
+      ParamSpec::Double("consensus_size", 0).Range(0, 1e3).Doc(
+          "geometric consistency tolerance in metres; 0: diameter / 20"),
+      ParamSpec::Int("min_cluster_size", 5).Range(3, 1e6).Doc(
+          "fewest consistent correspondences for a hypothesis"),
+      ParamSpec::Double("inlier_distance", 0).Range(0, 1e3).Doc(
+          "verification inlier distance in metres; 0: twice the model voxel"),
+      ParamSpec::Double("min_support", 0.3).Range(0, 1).Doc(
+          "fewest supported model points among those judged"),
+      ParamSpec::Double("max_violation", 0.15).Range(0, 1).Doc(
+          "most model points seen through (free-space violations) among those judged"),
+      ParamSpec::Bool("icp", true).Doc("refine each hypothesis by point-to-plane ICP"),
+      ParamSpec::Bool("global_verification", true).Doc(
+          "keep the jointly best subset (explained points against overlap and clutter)"),
+      ParamSpec::Bool("ply", true).Doc("write scene_detections.ply"),
+  };
+  def.params[10].default_value = json::array({0.0, 0.0, 0.0});
+  def.inputs = {{"cloud", true, "the scene (load_cloud / filter)"}};
+  def.outputs = {{"detections", "detections.json: models, poses, scores, verification terms"},
+                 {"cloud", "scene_detections.ply: the scene with the detected models overlaid"}};
+  def.run = Run;
+  return def;
+}
+
+}  // namespace
+
+Status RegisterRecognition3dStages(pipeline::StageRegistry& registry) {
+  return registry.Register(Recognize3dStage());
+}
+
+}  // namespace percept::stages

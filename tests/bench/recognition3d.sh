@@ -1,0 +1,88 @@
+#!/usr/bin/env bash
+# percept's local 3D recognition against PCL 1.13's correspondence-grouping
+# tutorial recipe (uniform sampling, SHOT, KdTreeFLANN matching at squared
+# distance 0.25, GeometricConsistencyGrouping; recognition3d_pcl_bench), in
+# one go on the same scenes and models, REPEATS runs each:
+#   - milk: PCL's milk carton in its Kinect scene (exact ground truth);
+#   - bunny: two real bunny scans on a plane, model bun_zipper.ply.
+# percept runs twice: with its defaults, and with the tutorial's lengths
+# (--keypoint-radius 0.01 --scene-keypoint-radius 0.03 --descriptor-radius
+# 0.02; the milk only, whose lengths they are).
+# Prints per run the time (load excluded for PCL; the recognize_3d stage's
+# time for percept), the instances found, and how many are correct (5 deg,
+# 10% of the diameter at the model centroid); then medians and the ratio.
+# Usage: tests/bench/recognition3d.sh   env: REPEATS (3)
+# Run it under the machine's lock: flock /tmp/percept-build.lock tests/bench/recognition3d.sh
+set -euo pipefail
+ROOT="$(cd "$(dirname "$0")/../.." && pwd)"
+BUILD="$ROOT/build"
+DATA="$ROOT/../shared/datasets/3d"
+REPEATS="${REPEATS:-3}"
+MILK="$DATA/recognition/pcl-correspondence-grouping"
+if [ ! -f "$MILK/milk.pcd" ]; then echo "recognition3d: $MILK not found; skipped"; exit 0; fi
+cmake --build "$BUILD" --target percept recognition3d_pcl_bench -j2 >/dev/null
+TMP="$(mktemp -d)"
+trap 'rm -rf "$TMP"' EXIT
+PY=/usr/bin/python3
+
+score() {  # score TOOL JSON GT_KIND GT  -> "time found correct"
+  "$PY" - "$@" <<'PYEOF'
+import json, os, sys, numpy as np
+tool, path, kind, gt = sys.argv[1:5]
+d = json.load(open(path))
+if kind == "txt":
+    truths = [np.loadtxt(gt, comments="#")]
+else:
+    truths = [np.array(o["M_model_to_scene"]) for o in json.load(open(gt))["objects"]]
+dets = d["detections"]
+poses = [np.array(x["pose"]).reshape(4, 4) for x in dets]
+t = d["time_s"]["total"]
+# Both tools are judged at the model centroid (milk's frame origin is 0.75 m
+# from the carton) with the diameter percept measured (its detections.json).
+m = json.load(open(os.environ["OURS_JSON"]))["models"][0]
+c = np.array(m["centroid"] + [1.0])
+diam = m["diameter"]
+correct = 0
+for T in truths:
+    for P in poses:
+        R = P[:3, :3] @ T[:3, :3].T
+        ang = np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+        if ang < 5 and np.linalg.norm((P @ c - T @ c)[:3]) < 0.1 * diam:
+            correct += 1
+            break
+print(f"{t:.3f} {len(poses)} {correct}")
+PYEOF
+}
+
+median() { "$PY" -c "import sys,statistics;print(f'{statistics.median(map(float,sys.argv[1:])):.3f}')" "$@"; }
+
+run_case() {  # NAME SCENE MODEL GT_KIND GT [percept extra args...]
+  local name=$1 scene=$2 model=$3 kind=$4 gt=$5
+  export OURS_JSON="$TMP/ours/detections.json"
+  shift 5
+  local ours=() ref=()
+  for i in $(seq "$REPEATS"); do
+    "$BUILD/apps/percept/percept" recognize --scene "$scene" --models "$model" --out "$TMP/ours" \
+      "$@" >/dev/null 2>&1
+    read -r t n c <<<"$(score ours "$TMP/ours/detections.json" "$kind" "$gt")"
+    echo "$name run $i: percept ${t} s, $n found, $c correct"; ours+=("$t")
+    "$BUILD/tests/bench/recognition3d_pcl_bench" --model "$model" --scene "$scene" \
+      --out "$TMP/pcl.json" >/dev/null 2>&1
+    read -r t n c <<<"$(score pcl "$TMP/pcl.json" "$kind" "$gt")"
+    echo "$name run $i: PCL     ${t} s, $n found, $c correct"; ref+=("$t")
+  done
+  local mr mo
+  mr=$(median "${ref[@]}"); mo=$(median "${ours[@]}")
+  echo "$name: median PCL ${mr} s, percept ${mo} s, ratio PCL/percept $("$PY" -c "print(f'{$mr/$mo:.2f}')")"
+}
+
+run_case milk "$MILK/milk_cartoon_all_small_clorox.pcd" "$MILK/milk.pcd" txt \
+  "$MILK/gt_milk_to_scene.txt"
+run_case milk-tutorial-lengths "$MILK/milk_cartoon_all_small_clorox.pcd" "$MILK/milk.pcd" txt \
+  "$MILK/gt_milk_to_scene.txt" --keypoint-radius 0.01 --scene-keypoint-radius 0.03 \
+  --descriptor-radius 0.02
+BUN="$DATA/recognition/composed-bunny-scene"
+if [ -f "$BUN/scene_bunny_x2.pcd" ]; then
+  run_case bunny "$BUN/scene_bunny_x2.pcd" "$DATA/bunny/bun_zipper.ply" json \
+    "$BUN/ground_truth.json" --viewpoint outward
+fi

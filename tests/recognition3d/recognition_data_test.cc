@@ -1,0 +1,134 @@
+// Recognition on the real scenes of ../shared/datasets/3d/recognition (read
+// its README): PCL's milk carton in its Kinect scene (exact ground truth),
+// and two real bunny scans standing on a plane (known poses).
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "percept/cloud/io.h"
+#include "percept/cloud/registration.h"
+#include "percept/recognition3d/recognizer.h"
+
+namespace percept::recognition3d {
+namespace {
+
+const std::string kData = std::string(PERCEPT_SHARED_DATASETS) + "/3d/recognition";
+const std::string kBunny = std::string(PERCEPT_SHARED_DATASETS) + "/3d/bunny";
+
+void Print(const RecognitionResult& r, const Eigen::Matrix4d& truth = Eigen::Matrix4d::Identity()) {
+  std::printf("scene %zu points, %zu keypoints, %zu descriptors; %.3f s (scene %.3f, match %.3f, "
+              "hypotheses %.3f, verify %.3f)\n",
+              r.scene_points, r.scene_keypoints, r.scene_descriptors, r.time_s, r.time_scene_s,
+              r.time_match_s, r.time_hypotheses_s, r.time_verify_s);
+  for (size_t i = 0; i < r.correspondences.size(); ++i) {
+    std::printf("  model %zu: %zu correspondences\n", i, r.correspondences[i]);
+  }
+  auto show = [&](const char* what, const Detection& d) {
+    const Verification& v = d.verification;
+    std::printf("  %s err %.1f deg %.3f m %s score %.3f corr %zu ransac %zu icp %.3f facing %zu sup %zu occ %zu "
+                "viol %zu unseen %zu expl %zu clutter %zu nn %.5f\n",
+                what, cloud::RotationErrorDeg(d.pose, truth), cloud::TranslationError(d.pose, truth), d.model.c_str(), d.score, d.correspondences, d.ransac_inliers, d.icp_fitness,
+                v.facing, v.supported, v.occluded, v.violating, v.unseen, v.explained, v.clutter,
+                v.mean_nn_distance);
+  };
+  for (const auto& d : r.detections) show("ACCEPT", d);
+  for (const auto& d : r.rejected) show("reject", d);
+}
+
+TEST(RecognitionData, MilkCartonInItsKinectScene) {
+  const std::string dir = kData + "/pcl-correspondence-grouping";
+  if (!std::filesystem::exists(dir + "/milk.pcd")) {
+    GTEST_SKIP() << "shared dataset not found: " << dir;
+  }
+  auto model_points = cloud::ReadCloud(dir + "/milk.pcd");
+  ASSERT_TRUE(model_points.ok()) << model_points.status().ToString();
+  auto scene = cloud::ReadCloud(dir + "/milk_cartoon_all_small_clorox.pcd");
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  auto truth = cloud::ReadTransform(dir + "/gt_milk_to_scene.txt");
+  ASSERT_TRUE(truth.ok()) << truth.status().ToString();
+  ModelOptions mopt;
+  auto model = BuildModel("milk", *model_points, mopt);
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  std::printf("model: %zu points, %zu keypoints, %zu valid descriptors, diameter %.4f m\n",
+              model->surface.size(), model->keypoints.size(), model->descriptors.NumValid(),
+              model->diameter);
+  RecognitionOptions ropt;
+  auto result = Recognize(*scene, {*model}, ropt);
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  Print(*result, *truth);
+  // The best-scored detection is the carton. (Planes of the scene can hold
+  // the carton's large flat face: such hypotheses are reported as further,
+  // lower-scored detections when global verification cannot tell them from
+  // an occluded carton; the count is printed, not asserted.)
+  ASSERT_GE(result->detections.size(), 1u);
+  std::printf("milk: %zu detections\n", result->detections.size());
+  const Detection& d = result->detections[0];
+  const double rot = cloud::RotationErrorDeg(d.pose, *truth);
+  const double trans = CentreError(d.pose, *truth, model->centroid);
+  std::printf("milk: rotation error %.4f deg, error at the centroid %.5f m\n", rot, trans);
+  // The goal: within 2 degrees and 5 mm.
+  EXPECT_LT(rot, 2.0);
+  EXPECT_LT(trans, 0.005);
+}
+
+}  // namespace
+}  // namespace percept::recognition3d
+
+namespace percept::recognition3d {
+namespace {
+
+TEST(RecognitionData, TwoBunniesOnAPlane) {
+  const std::string dir = kData + "/composed-bunny-scene";
+  if (!std::filesystem::exists(dir + "/scene_bunny_x2.pcd") ||
+      !std::filesystem::exists(kBunny + "/bun_zipper.ply")) {
+    GTEST_SKIP() << "shared dataset not found: " << dir << " or " << kBunny;
+  }
+  auto mesh = cloud::ReadMesh(kBunny + "/bun_zipper.ply");
+  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
+  const PointSet model_points = cloud::SampleMesh(*mesh, 60000, 1);
+  auto scene = cloud::ReadCloud(dir + "/scene_bunny_x2.pcd");
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  std::ifstream in(dir + "/ground_truth.json");
+  const nlohmann::json gt = nlohmann::json::parse(in);
+  std::vector<Eigen::Matrix4d> truths;
+  for (const auto& o : gt["objects"]) {
+    Eigen::Matrix4d m;
+    for (int r = 0; r < 4; ++r) {
+      for (int c = 0; c < 4; ++c) m(r, c) = o["M_model_to_scene"][r][c].get<double>();
+    }
+    truths.push_back(m);
+  }
+  ASSERT_EQ(truths.size(), 2u);
+  ModelOptions mopt;
+  auto model = BuildModel("bunny", model_points, mopt);
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  std::printf("model: %zu points, %zu keypoints, %zu valid descriptors, diameter %.4f m\n",
+              model->surface.size(), model->keypoints.size(), model->descriptors.NumValid(),
+              model->diameter);
+  RecognitionOptions options;
+  options.viewpoint.reset();  // a composed scene: no single sensor
+  auto result = Recognize(*scene, {*model}, options);
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  for (const auto& t : truths) Print(*result, t);
+  size_t found = 0;
+  for (const auto& t : truths) {
+    for (const Detection& d : result->detections) {
+      if (IsCorrectPose(d.pose, t, model->diameter, model->centroid)) {
+        ++found;
+        std::printf("bunny found: %.3f deg, %.5f m\n", cloud::RotationErrorDeg(d.pose, t),
+                    CentreError(d.pose, t, model->centroid));
+        break;
+      }
+    }
+  }
+  // Both instances, and nothing else.
+  EXPECT_EQ(found, 2u);
+  EXPECT_EQ(result->detections.size(), 2u);
+}
+
+}  // namespace
+}  // namespace percept::recognition3d
