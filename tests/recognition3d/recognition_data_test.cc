@@ -60,12 +60,10 @@ TEST(RecognitionData, MilkCartonInItsKinectScene) {
   auto result = Recognize(*scene, {*model}, ropt);
   ASSERT_TRUE(result.ok()) << result.status().ToString();
   Print(*result, *truth);
-  // The best-scored detection is the carton. (Planes of the scene can hold
-  // the carton's large flat face: such hypotheses are reported as further,
-  // lower-scored detections when global verification cannot tell them from
-  // an occluded carton; the count is printed, not asserted.)
+  // One carton, and nothing else (the carton's flat faces would match the
+  // walls and the table: keypoints on flat patches are dropped).
   ASSERT_GE(result->detections.size(), 1u);
-  std::printf("milk: %zu detections\n", result->detections.size());
+  EXPECT_EQ(result->detections.size(), 1u);
   const Detection& d = result->detections[0];
   const double rot = cloud::RotationErrorDeg(d.pose, *truth);
   const double trans = CentreError(d.pose, *truth, model->centroid);

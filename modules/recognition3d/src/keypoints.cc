@@ -169,6 +169,42 @@ StatusOr<std::vector<int>> DetectKeypoints(const PointSet& cloud, const Keypoint
   return IssKeypoints(cloud, options);
 }
 
+StatusOr<std::vector<int>> DropFlatKeypoints(const PointSet& cloud, const std::vector<int>& keypoints,
+                                             double radius, double min_variation, int threads) {
+  if (!(radius > 0) || !(min_variation >= 0)) {
+    return InvalidArgument("flat keypoints: radius must be > 0 and min_variation >= 0, got " +
+                           FormatNumber(radius) + " and " + FormatNumber(min_variation));
+  }
+  if (min_variation == 0 || keypoints.empty()) return keypoints;
+  const cloud::KdTree tree(cloud.positions, 12, threads);
+  const int workers = ResolveThreads(threads, keypoints.size());
+  std::vector<std::vector<int>> idx(static_cast<size_t>(workers));
+  std::vector<std::vector<double>> d2(static_cast<size_t>(workers));
+  std::vector<char> keep(keypoints.size(), 0);
+  PERCEPT_RETURN_IF_ERROR(ParallelFor(keypoints.size(), workers, [&](size_t k, int w) {
+    const Eigen::Vector3d p = cloud.positions.col(keypoints[k]);
+    tree.Radius(p, radius, &idx[w], &d2[w]);
+    if (idx[w].size() < 3) return Status::Ok();
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (int j : idx[w]) mean += cloud.positions.col(j);
+    mean /= static_cast<double>(idx[w].size());
+    Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+    for (int j : idx[w]) {
+      const Eigen::Vector3d d = cloud.positions.col(j) - mean;
+      scatter += d * d.transpose();
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(scatter, Eigen::EigenvaluesOnly);
+    const double sum = eig.eigenvalues().sum();
+    keep[k] = sum > 0 && eig.eigenvalues()(0) / sum >= min_variation;
+    return Status::Ok();
+  }));
+  std::vector<int> out;
+  for (size_t k = 0; k < keypoints.size(); ++k) {
+    if (keep[k]) out.push_back(keypoints[k]);
+  }
+  return out;
+}
+
 Repeatability KeypointRepeatability(const PointSet& model, const std::vector<int>& model_keypoints,
                                     const PointSet& scene, const std::vector<int>& scene_keypoints,
                                     const Eigen::Matrix4d& scene_from_model, double epsilon) {

@@ -78,7 +78,9 @@ std::vector<std::vector<int>> GroupByConsistency(const std::vector<Corr>& corrs,
     });
     std::vector<int> cluster{seed};
     for (int c : near) {
-      if (c == seed || taken[static_cast<size_t>(c)]) continue;
+      // A correspondence may join several clusters (only seeds are used
+      // up): a wrong cluster grown first must not rob the right one.
+      if (c == seed) continue;
       const Corr& cc = corrs[static_cast<size_t>(c)];
       bool consistent = true;
       for (int j : cluster) {
@@ -384,6 +386,10 @@ Status ModelOptions::Check() const {
   PERCEPT_RETURN_IF_ERROR(length("voxel", voxel));
   PERCEPT_RETURN_IF_ERROR(length("keypoint_radius", keypoint_radius));
   PERCEPT_RETURN_IF_ERROR(length("descriptor_radius", descriptor_radius));
+  if (!(min_surface_variation >= 0 && min_surface_variation < 1.0 / 3)) {
+    return InvalidArgument("model: min_surface_variation must be in [0, 1/3), got " +
+                           FormatNumber(min_surface_variation));
+  }
   if (normal_neighbors < 3) {
     return InvalidArgument("model: normal_neighbors must be >= 3, got " +
                            std::to_string(normal_neighbors));
@@ -500,6 +506,9 @@ StatusOr<Model> BuildModel(const std::string& name, const PointSet& points,
   ko.radius = o.keypoint_radius;
   ko.threads = o.threads;
   PERCEPT_ASSIGN_OR_RETURN(model.keypoints, DetectKeypoints(model.surface, ko));
+  PERCEPT_ASSIGN_OR_RETURN(model.keypoints,
+                           DropFlatKeypoints(model.surface, model.keypoints, o.descriptor_radius / 2,
+                                             o.min_surface_variation, o.threads));
   DescriptorOptions dop;
   dop.type = o.descriptor;
   dop.radius = o.descriptor_radius;
@@ -568,7 +577,10 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
                                                                 : models[0].options.keypoint_radius;
   res.max_descriptor_distance = options.matching.max_distance;
   if (res.max_descriptor_distance == 0 && models[0].descriptors.type == DescriptorType::kShot) {
-    res.max_descriptor_distance = 0.5;  // PCL's tutorial: squared distance 0.25
+    // PCL's tutorial keeps squared distances below 0.25 (0.5), which on
+    // scans against CAD models leaves too few right correspondences: 0.9
+    // was measured best on the synthetic bunny scenes (0.5: recall 0.35).
+    res.max_descriptor_distance = 0.9;
   }
 
   // Units: a scene whose extent is far from the models' size.
@@ -605,6 +617,10 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
   ko.radius = res.scene_keypoint_radius;
   ko.threads = options.threads;
   PERCEPT_ASSIGN_OR_RETURN(scene.keypoints, DetectKeypoints(scene.cloud, ko));
+  PERCEPT_ASSIGN_OR_RETURN(
+      scene.keypoints,
+      DropFlatKeypoints(scene.cloud, scene.keypoints, models[0].options.descriptor_radius / 2,
+                        models[0].options.min_surface_variation, options.threads));
   DescriptorOptions dop;
   dop.type = models[0].descriptors.type;
   dop.radius = models[0].options.descriptor_radius;
@@ -655,15 +671,18 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
     std::vector<std::vector<int>> clusters =
         GroupByConsistency(corrs, res.consensus, model.diameter,
                            static_cast<size_t>(options.min_cluster_size));
-    if (clusters.size() > static_cast<size_t>(options.max_hypotheses_per_model)) {
-      clusters.resize(static_cast<size_t>(options.max_hypotheses_per_model));
-    }
-    // Poses of the clusters, in parallel: RANSAC + ICP on a crop of the scene.
-    std::vector<Hypothesis> model_hyps(clusters.size());
-    std::vector<char> ok(clusters.size(), 0);
+    // Rigid fits of every cluster (cheap: clusters are small): Umeyama in
+    // our RANSAC at the consensus size. Clusters whose fit keeps fewer than
+    // min_cluster_size inliers are dropped; the max_hypotheses_per_model
+    // with the most inliers go on to ICP and verification.
+    struct Fit {
+      Eigen::Matrix4d pose;
+      size_t inliers = 0;
+      size_t size = 0;
+    };
+    std::vector<Fit> fits(clusters.size());
     const int workers = ResolveThreads(options.threads, clusters.size());
     PERCEPT_RETURN_IF_ERROR(ParallelFor(clusters.size(), workers, [&](size_t ci, int) {
-      if (IsCancelled(options.cancelled)) return Cancelled("recognition cancelled");
       const std::vector<int>& cluster = clusters[ci];
       std::vector<Eigen::Vector3d> src, dst;
       for (int c : cluster) {
@@ -676,12 +695,62 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
       ro.ransac.seed = options.seed + ci;
       ro.ransac.max_iterations = 2000;
       auto fit = geometry::EstimateSim3Robust(src, dst, ro);
-      if (!fit.ok() || fit->num_inliers < 3) return Status::Ok();
-      // Local frames: model local -> scene local.
-      Eigen::Matrix4d pose = Rigid(fit->sim3.rotation.toRotationMatrix(), fit->sim3.translation);
+      if (!fit.ok()) return Status::Ok();
+      fits[ci].pose = Rigid(fit->sim3.rotation.toRotationMatrix(), fit->sim3.translation);
+      fits[ci].inliers = fit->num_inliers;
+      fits[ci].size = cluster.size();
+      return Status::Ok();
+    }));
+    std::vector<size_t> ranked;
+    for (size_t ci = 0; ci < fits.size(); ++ci) {
+      if (fits[ci].inliers >= static_cast<size_t>(options.min_cluster_size)) ranked.push_back(ci);
+    }
+    // A quick pre-verification ranks them: on about 256 model points, the
+    // verification's own evidence -- +1 per point with a scene point within
+    // the inlier distance, -1 per point the sensor sees through.
+    std::vector<double> quick(fits.size(), 0);
+    {
+      const size_t stride = std::max<size_t>(1, model.surface.size() / 256);
+      const double inlier2 = res.inlier * res.inlier;
+      PERCEPT_RETURN_IF_ERROR(ParallelFor(ranked.size(), workers, [&](size_t r, int) {
+        const Fit& f = fits[ranked[r]];
+        const Eigen::Matrix3d rot = f.pose.topLeftCorner<3, 3>();
+        const Eigen::Vector3d t = f.pose.topRightCorner<3, 1>();
+        double score = 0;
+        for (size_t i = 0; i < model.surface.size(); i += stride) {
+          const Eigen::Vector3d p = rot * model.surface.positions.col(static_cast<Eigen::Index>(i)) + t;
+          double nn2 = 0;
+          if (scene.tree.Nearest(p, inlier2, &nn2) >= 0) {
+            score += 1;
+            continue;
+          }
+          double scene_range = 0, model_range = 0;
+          if (range_image && range_image->SceneRange(p, &scene_range, &model_range) &&
+              scene_range > model_range + res.inlier) {
+            const Eigen::Vector3d n =
+                rot * model.surface.normals.col(static_cast<Eigen::Index>(i)).cast<double>();
+            if (n.dot(viewpoint_local - p) > 0) score -= 1;
+          }
+        }
+        quick[ranked[r]] = score;
+        return Status::Ok();
+      }));
+    }
+    std::stable_sort(ranked.begin(), ranked.end(),
+                     [&](size_t a, size_t b) { return quick[a] > quick[b]; });
+    if (ranked.size() > static_cast<size_t>(options.max_hypotheses_per_model)) {
+      ranked.resize(static_cast<size_t>(options.max_hypotheses_per_model));
+    }
+    // ICP on a crop of the scene and verification, in parallel.
+    std::vector<Hypothesis> model_hyps(ranked.size());
+    std::vector<char> ok(ranked.size(), 0);
+    PERCEPT_RETURN_IF_ERROR(ParallelFor(ranked.size(), workers, [&](size_t hi, int) {
+      if (IsCancelled(options.cancelled)) return Cancelled("recognition cancelled");
+      const Fit& fit = fits[ranked[hi]];
+      Eigen::Matrix4d pose = fit.pose;  // model local -> scene local
       Detection det;
-      det.correspondences = cluster.size();
-      det.ransac_inliers = fit->num_inliers;
+      det.correspondences = fit.size;
+      det.ransac_inliers = fit.inliers;
       if (options.refine_icp) {
         // The scene around the hypothesis (within a diameter of its centre).
         const Eigen::Vector3d centre =
@@ -744,15 +813,15 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
       d.pose = Rigid(r, pose.topRightCorner<3, 1>() + scene.cloud.origin - r * model.surface.origin);
       d.passed = d.verification.support >= options.min_support &&
                  d.verification.violation <= options.max_violation;
-      model_hyps[ci] = std::move(h);
-      ok[ci] = 1;
+      model_hyps[hi] = std::move(h);
+      ok[hi] = 1;
       return Status::Ok();
     }));
     // One hypothesis per instance: of poses that agree (5 degrees, a tenth of
     // the diameter) the best supported stays.
     std::vector<int> order;
-    for (size_t ci = 0; ci < clusters.size(); ++ci) {
-      if (ok[ci]) order.push_back(static_cast<int>(ci));
+    for (size_t hi = 0; hi < ranked.size(); ++hi) {
+      if (ok[hi]) order.push_back(static_cast<int>(hi));
     }
     std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
       return model_hyps[static_cast<size_t>(a)].detection.verification.supported >

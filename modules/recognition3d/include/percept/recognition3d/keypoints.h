@@ -49,6 +49,14 @@ struct KeypointOptions {
 // Indices of the keypoints, ascending. Non-finite points are never chosen.
 StatusOr<std::vector<int>> DetectKeypoints(const PointSet& cloud, const KeypointOptions& options);
 
+// The keypoints whose neighbourhood within `radius` is not flat: its
+// surface variation l3 / (l1 + l2 + l3) (scatter eigenvalues) is at least
+// `min_variation`. A patch of a plane matches every plane, so descriptors
+// there only add wrong correspondences (a carton's faces against walls and
+// tables). Order is kept.
+StatusOr<std::vector<int>> DropFlatKeypoints(const PointSet& cloud, const std::vector<int>& keypoints,
+                                             double radius, double min_variation, int threads = 0);
+
 struct Repeatability {
   size_t model_keypoints = 0;  // all of them
   size_t visible = 0;          // with a scene point within epsilon once posed

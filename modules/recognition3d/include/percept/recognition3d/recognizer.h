@@ -5,15 +5,21 @@
 //      normals (kNN, facing the viewpoint), keypoints, descriptors.
 //   2. Each model (BuildModel, done once): surface points with normals,
 //      keypoints, descriptors, and its diameter.
+//      On both, keypoints on flat patches are dropped (DropFlatKeypoints):
+//      a plane matches every plane.
 //   3. Correspondences: each scene descriptor to its nearest model one.
 //   4. Grouping by geometric consistency (as in the course and PCL's
 //      GeometricConsistencyGrouping): correspondences, best first, seed
 //      clusters; a correspondence joins when for every member j
-//      | |m_i - m_j| - |s_i - s_j| | < consensus_size. Clusters with at least
-//      min_cluster_size members are hypotheses.
+//      | |m_i - m_j| - |s_i - s_j| | < consensus_size (it may join several
+//      clusters; only seeds are used up). Clusters with at least
+//      min_cluster_size members are candidates.
 //   5. The pose of each cluster: Umeyama (rigid) inside our RANSAC engine at
-//      consensus_size, then point-to-plane ICP (the cloud module's) of the
-//      model's surface onto the scene.
+//      consensus_size (at least min_cluster_size inliers); the fits are
+//      ranked by a quick pre-verification on ~256 model points (supported
+//      minus seen-through) and the max_hypotheses_per_model best are refined
+//      by point-to-plane ICP (the cloud module's) of the scene around them
+//      onto the model's surface.
 //   6. Verification of each hypothesis against the scene seen from the
 //      viewpoint (a spherical range image of the scene): of the posed model
 //      points that face the viewpoint, each is `supported` (a scene point at
@@ -64,6 +70,9 @@ struct ModelOptions {
   double keypoint_radius = 0;
   DescriptorType descriptor = DescriptorType::kShot;
   double descriptor_radius = 0;  // 0: D / 5
+  // Keypoints on flat patches are dropped (DropFlatKeypoints over half the
+  // descriptor radius), on the model and on the scene; 0 keeps them all.
+  double min_surface_variation = 0.004;
   int normal_neighbors = 10;     // kNN normals when the model has none
   int threads = 0;
   Status Check() const;
@@ -100,10 +109,10 @@ struct RecognitionOptions {
   // D / 10 of scene data, with no free-space test (violating stays 0).
   std::optional<Eigen::Vector3d> viewpoint = Eigen::Vector3d::Zero();
   double scene_keypoint_radius = 0;  // 0: the model's keypoint radius
-  MatchOptions matching;             // max_distance 0: no limit (SHOT: 0.5)
+  MatchOptions matching;             // max_distance 0: no limit (SHOT: 0.9)
   double consensus_size = 0;         // 0: D / 20
   int min_cluster_size = 5;
-  int max_hypotheses_per_model = 20; // largest clusters first
+  int max_hypotheses_per_model = 40; // best pre-verified first
   bool refine_icp = true;
   int icp_iterations = 30;
   double inlier_distance = 0;        // 0: 2 * the model voxel

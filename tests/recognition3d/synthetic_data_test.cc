@@ -1,0 +1,106 @@
+// Synthetic scenes with exact truth (MakeSyntheticScene): 1-5 Stanford
+// bunnies (../shared/datasets/3d/bunny/bun_zipper.ply) at random poses on a
+// table, 30% occluded, with noise at 0.5% of the diameter -- the issue's
+// setting. Recall and precision of the local pipeline over the scenes.
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "percept/cloud/io.h"
+#include "percept/cloud/registration.h"
+#include "percept/recognition3d/recognizer.h"
+#include "percept/recognition3d/synthetic.h"
+
+namespace percept::recognition3d {
+namespace {
+
+const std::string kBunny = std::string(PERCEPT_SHARED_DATASETS) + "/3d/bunny/bun_zipper.ply";
+
+struct Counts {
+  size_t objects = 0, found = 0, detections = 0, correct = 0;
+};
+
+Counts RunScenes(const Model& model, const PointSet& dense, int scenes, double occlusion,
+                 double noise, DescriptorType type) {
+  Counts c;
+  for (int s = 0; s < scenes; ++s) {
+    SyntheticSceneOptions so;
+    so.occlusion = occlusion;
+    so.noise = noise;
+    so.seed = 100 + static_cast<uint64_t>(s);
+    auto scene = MakeSyntheticScene({dense}, {model.diameter}, so);
+    EXPECT_TRUE(scene.ok()) << scene.status().ToString();
+    if (!scene.ok()) return c;
+    RecognitionOptions ro;
+    ro.seed = static_cast<uint64_t>(s);
+    auto result = Recognize(scene->cloud, {model}, ro);
+    EXPECT_TRUE(result.ok()) << result.status().ToString();
+    if (!result.ok()) return c;
+    size_t found = 0;
+    std::vector<char> used(result->detections.size(), 0);
+    for (const SyntheticObject& o : scene->objects) {
+      for (size_t d = 0; d < result->detections.size(); ++d) {
+        if (!used[d] &&
+            IsCorrectPose(result->detections[d].pose, o.pose, model.diameter, model.centroid)) {
+          used[d] = 1;
+          ++found;
+          break;
+        }
+      }
+    }
+    std::printf("%s scene %d: %zu objects (%zu points, %.2f s), %zu found, %zu detections\n",
+                DescriptorTypeName(type), s, scene->objects.size(), scene->cloud.size(),
+                result->time_s, found, result->detections.size());
+    c.objects += scene->objects.size();
+    c.found += found;
+    c.correct += found;
+    c.detections += result->detections.size();
+  }
+  return c;
+}
+
+TEST(SyntheticScenes, LocalShotRecallAndPrecision) {
+  if (!std::filesystem::exists(kBunny)) GTEST_SKIP() << "shared dataset not found: " << kBunny;
+  auto mesh = cloud::ReadMesh(kBunny);
+  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
+  ModelOptions mo;
+  auto model = BuildModel("bunny", cloud::SampleMesh(*mesh, 60000, 1), mo);
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  const PointSet dense = cloud::SampleMesh(*mesh, 300000, 2);
+  const Counts c = RunScenes(*model, dense, 8, 0.3, 0.005, DescriptorType::kShot);
+  const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
+  const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 0.0;
+  std::printf("SHOT: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n", recall, c.found,
+              c.objects, precision, c.correct, c.detections);
+  EXPECT_GE(recall, 0.9);
+  EXPECT_GE(precision, 0.9);
+}
+
+// The other descriptors on the same kind of scenes (4 of them), reported
+// for the comparison the issue asks for (Alexandre 2012's kind); the issue's
+// recall goal is SHOT's, so these assert only that nothing wrong is kept.
+TEST(SyntheticScenes, FpfhAndSpinImagesForComparison) {
+  if (!std::filesystem::exists(kBunny)) GTEST_SKIP() << "shared dataset not found: " << kBunny;
+  auto mesh = cloud::ReadMesh(kBunny);
+  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
+  const PointSet dense = cloud::SampleMesh(*mesh, 300000, 2);
+  for (DescriptorType type : {DescriptorType::kFpfh, DescriptorType::kSpin}) {
+    ModelOptions mo;
+    mo.descriptor = type;
+    auto model = BuildModel("bunny", cloud::SampleMesh(*mesh, 60000, 1), mo);
+    ASSERT_TRUE(model.ok()) << model.status().ToString();
+    const Counts c = RunScenes(*model, dense, 4, 0.3, 0.005, type);
+    const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
+    const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 1.0;
+    std::printf("%s: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n",
+                DescriptorTypeName(type), recall, c.found, c.objects, precision, c.correct,
+                c.detections);
+    EXPECT_GE(precision, 0.9) << DescriptorTypeName(type);
+  }
+}
+
+}  // namespace
+}  // namespace percept::recognition3d
