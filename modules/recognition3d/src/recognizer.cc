@@ -738,8 +738,24 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
     }
     std::stable_sort(ranked.begin(), ranked.end(),
                      [&](size_t a, size_t b) { return quick[a] > quick[b]; });
-    if (ranked.size() > static_cast<size_t>(options.max_hypotheses_per_model)) {
-      ranked.resize(static_cast<size_t>(options.max_hypotheses_per_model));
+    // Fits of one instance (within 10 degrees and a fifth of the diameter
+    // of a better-ranked one) would converge to one pose under ICP: only
+    // the best-ranked is refined.
+    {
+      std::vector<size_t> distinct;
+      for (size_t ci : ranked) {
+        bool duplicate = false;
+        for (size_t k : distinct) {
+          if (IsCorrectPose(fits[ci].pose, fits[k].pose, model.diameter,
+                            model.centroid - model.surface.origin, 10.0, 0.2)) {
+            duplicate = true;
+            break;
+          }
+        }
+        if (!duplicate) distinct.push_back(ci);
+        if (distinct.size() >= static_cast<size_t>(options.max_hypotheses_per_model)) break;
+      }
+      ranked = std::move(distinct);
     }
     // ICP on a crop of the scene and verification, in parallel.
     std::vector<Hypothesis> model_hyps(ranked.size());

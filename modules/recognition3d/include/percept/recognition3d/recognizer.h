@@ -120,7 +120,7 @@ struct RecognitionOptions {
   double max_violation = 0.15;
   bool global_verification = true;
   double overlap_weight = 2.0;
-  double clutter_weight = 2.0;
+  double clutter_weight = 3.0;
   uint64_t seed = 0;
   int threads = 0;
   std::function<bool()> cancelled;  // optional
