@@ -193,7 +193,12 @@ Hypothesis Verify(const Model& model, const Eigen::Matrix4d& pose, const Prepare
   const Eigen::Matrix3d r = pose.topLeftCorner<3, 3>();
   const Eigen::Vector3d t = pose.topRightCorner<3, 1>();
   const PointSet& surface = model.surface;
-  v.model_points = surface.size();
+  // At most kVerifyPoints model points, evenly strided (the counts are
+  // used as fractions; the explained scene points stay covered: strided
+  // points are about inlier_distance apart).
+  constexpr size_t kVerifyPoints = 4000;
+  const size_t stride = std::max<size_t>(1, (surface.size() + kVerifyPoints - 1) / kVerifyPoints);
+  v.model_points = (surface.size() + stride - 1) / stride;
   const double inlier2 = inlier * inlier;
   const double near2 = 9 * inlier2;
   const double search2 = range ? near2 : std::max(near2, cover * cover);
@@ -202,7 +207,7 @@ Hypothesis Verify(const Model& model, const Eigen::Matrix4d& pose, const Prepare
   std::vector<int> idx;
   std::vector<double> d2;
   std::vector<int> explained, clutter;
-  for (size_t i = 0; i < surface.size(); ++i) {
+  for (size_t i = 0; i < surface.size(); i += stride) {
     const auto c = static_cast<Eigen::Index>(i);
     const Eigen::Vector3d p = r * surface.positions.col(c) + t;
     double nn2 = 0;

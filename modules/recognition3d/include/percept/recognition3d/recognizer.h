@@ -127,9 +127,10 @@ struct RecognitionOptions {
   Status Check() const;
 };
 
-// The verification terms of one hypothesis (counts of posed model points).
+// The verification terms of one hypothesis: counts of posed model points
+// (of at most 4000 of the surface, evenly strided), and of scene points.
 struct Verification {
-  size_t model_points = 0;   // the model's surface points
+  size_t model_points = 0;   // the model's surface points judged
   size_t facing = 0;         // whose normal faces the viewpoint (no viewpoint: near scene data)
   size_t supported = 0;
   size_t occluded = 0;
