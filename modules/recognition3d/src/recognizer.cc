@@ -172,7 +172,10 @@ class RangeImage {
 struct PreparedScene {
   PointSet cloud;
   cloud::KdTree tree;
-  std::vector<int> keypoints;
+  // The cloud voxel-downsampled to the model voxel: where keypoints and
+  // descriptors are computed, at the models' density.
+  PointSet surface;
+  std::vector<int> keypoints;  // into surface
   Descriptors descriptors;
 };
 
@@ -621,17 +624,22 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
   ko.method = models[0].options.keypoints;
   ko.radius = res.scene_keypoint_radius;
   ko.threads = options.threads;
-  PERCEPT_ASSIGN_OR_RETURN(scene.keypoints, DetectKeypoints(scene.cloud, ko));
+  // Descriptors see the scene at the models' density: the scene downsampled
+  // to the model voxel (a dense scan would cost more and describe another
+  // sampling than the model's).
+  PERCEPT_ASSIGN_OR_RETURN(scene.surface,
+                           cloud::VoxelDownsample(scene.cloud, models[0].options.voxel));
+  PERCEPT_ASSIGN_OR_RETURN(scene.keypoints, DetectKeypoints(scene.surface, ko));
   PERCEPT_ASSIGN_OR_RETURN(
       scene.keypoints,
-      DropFlatKeypoints(scene.cloud, scene.keypoints, models[0].options.descriptor_radius / 2,
+      DropFlatKeypoints(scene.surface, scene.keypoints, models[0].options.descriptor_radius / 2,
                         models[0].options.min_surface_variation, options.threads));
   DescriptorOptions dop;
   dop.type = models[0].descriptors.type;
   dop.radius = models[0].options.descriptor_radius;
   dop.threads = options.threads;
   PERCEPT_ASSIGN_OR_RETURN(scene.descriptors,
-                           ComputeDescriptors(scene.cloud, scene.keypoints, dop));
+                           ComputeDescriptors(scene.surface, scene.keypoints, dop));
   result.scene_keypoints = scene.keypoints.size();
   result.scene_descriptors = scene.descriptors.NumValid();
   result.time_scene_s = Seconds(scene_start);
@@ -669,7 +677,7 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
     corrs.reserve(matches.size());
     for (const DescriptorMatch& m : matches) {
       corrs.push_back({model.surface.positions.col(model.keypoints[static_cast<size_t>(m.model)]),
-                       scene.cloud.positions.col(scene.keypoints[static_cast<size_t>(m.scene)]),
+                       scene.surface.positions.col(scene.keypoints[static_cast<size_t>(m.scene)]),
                        m.distance});
     }
     const cloud::KdTree model_tree(model.surface.positions);
@@ -784,7 +792,11 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
         const Eigen::Matrix3d rt = pose.topLeftCorner<3, 3>().transpose();
         const Eigen::Vector3d t = pose.topRightCorner<3, 1>();
         const double reach2 = res.consensus * res.consensus;
-        for (int q : ball) {
+        // At most about 8000 of them (ICP needs no more; dense scans hold
+        // tens of thousands within a diameter).
+        const size_t crop_stride = std::max<size_t>(1, ball.size() / 8000);
+        for (size_t b = 0; b < ball.size(); b += crop_stride) {
+          const int q = ball[b];
           double nn2 = 0;
           if (model_tree.Nearest(rt * (scene.cloud.positions.col(q) - t), reach2, &nn2) >= 0) {
             near.push_back(q);

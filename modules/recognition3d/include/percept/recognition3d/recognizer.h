@@ -2,7 +2,8 @@
 // descriptor recognition"): which models are where, as 6-DoF poses.
 //
 //   1. The scene: non-finite points dropped, optionally voxel-downsampled,
-//      normals (kNN, facing the viewpoint), keypoints, descriptors.
+//      normals (kNN, facing the viewpoint); keypoints and descriptors on the
+//      scene downsampled to the model voxel (the models' density).
 //   2. Each model (BuildModel, done once): surface points with normals,
 //      keypoints, descriptors, and its diameter.
 //      On both, keypoints on flat patches are dropped (DropFlatKeypoints):
