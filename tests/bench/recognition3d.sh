@@ -5,9 +5,10 @@
 # one go on the same scenes and models, REPEATS runs each:
 #   - milk: PCL's milk carton in its Kinect scene (exact ground truth);
 #   - bunny: two real bunny scans on a plane, model bun_zipper.ply.
-# percept runs twice: with its defaults, and with the tutorial's lengths
-# (--keypoint-radius 0.01 --scene-keypoint-radius 0.03 --descriptor-radius
-# 0.02; the milk only, whose lengths they are).
+# percept runs three times on the milk: with its defaults, with the
+# tutorial's lengths (--keypoint-radius 0.01 --scene-keypoint-radius 0.03
+# --descriptor-radius 0.02), and with its own spin images instead of PCL's
+# SHOT (--descriptor spin); PCL runs its recipe each time.
 # Prints per run the time (load excluded for PCL; the recognize_3d stage's
 # time for percept), the instances found, and how many are correct (5 deg,
 # 10% of the diameter at the model centroid); then medians and the ratio.
@@ -81,6 +82,8 @@ run_case milk "$MILK/milk_cartoon_all_small_clorox.pcd" "$MILK/milk.pcd" txt \
 run_case milk-tutorial-lengths "$MILK/milk_cartoon_all_small_clorox.pcd" "$MILK/milk.pcd" txt \
   "$MILK/gt_milk_to_scene.txt" --keypoint-radius 0.01 --scene-keypoint-radius 0.03 \
   --descriptor-radius 0.02
+run_case milk-spin-images "$MILK/milk_cartoon_all_small_clorox.pcd" "$MILK/milk.pcd" txt \
+  "$MILK/gt_milk_to_scene.txt" --descriptor spin
 BUN="$DATA/recognition/composed-bunny-scene"
 if [ -f "$BUN/scene_bunny_x2.pcd" ]; then
   run_case bunny "$BUN/scene_bunny_x2.pcd" "$DATA/bunny/bun_zipper.ply" json \
