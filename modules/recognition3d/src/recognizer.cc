@@ -380,17 +380,20 @@ void OrientOutward(PointSet* cloud, double cell) {
   }
 }
 
+// InvalidArgument unless `v` is a finite length >= 0 (0 meaning automatic).
+Status CheckLength(const char* who, const char* name, double v) {
+  if (!(v >= 0) || !std::isfinite(v)) {
+    return InvalidArgument(std::string(who) + ": " + name +
+                           " must be a finite length >= 0 (0 = automatic, from the models), got " +
+                           FormatNumber(v));
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 Status ModelOptions::Check() const {
-  auto length = [](const char* name, double v) -> Status {
-    if (!(v >= 0) || !std::isfinite(v)) {
-      return InvalidArgument(std::string("model: ") + name +
-                             " must be a finite length >= 0 (0 = from the model diameter), got " +
-                             FormatNumber(v));
-    }
-    return Status::Ok();
-  };
+  auto length = [](const char* name, double v) { return CheckLength("model", name, v); };
   PERCEPT_RETURN_IF_ERROR(length("voxel", voxel));
   PERCEPT_RETURN_IF_ERROR(length("keypoint_radius", keypoint_radius));
   PERCEPT_RETURN_IF_ERROR(length("descriptor_radius", descriptor_radius));
@@ -407,14 +410,7 @@ Status ModelOptions::Check() const {
 }
 
 Status RecognitionOptions::Check() const {
-  auto length = [](const char* name, double v) -> Status {
-    if (!(v >= 0) || !std::isfinite(v)) {
-      return InvalidArgument(std::string("recognition: ") + name +
-                             " must be a finite length >= 0 (0 = automatic), got " +
-                             FormatNumber(v));
-    }
-    return Status::Ok();
-  };
+  auto length = [](const char* name, double v) { return CheckLength("recognition", name, v); };
   PERCEPT_RETURN_IF_ERROR(length("scene_voxel", scene_voxel));
   PERCEPT_RETURN_IF_ERROR(length("scene_keypoint_radius", scene_keypoint_radius));
   PERCEPT_RETURN_IF_ERROR(length("consensus_size", consensus_size));
