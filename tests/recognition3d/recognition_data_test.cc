@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "percept/cloud/filter.h"
 #include "percept/cloud/io.h"
 #include "percept/cloud/registration.h"
 #include "percept/recognition3d/recognizer.h"
@@ -126,6 +127,48 @@ TEST(RecognitionData, TwoBunniesOnAPlane) {
   // Both instances, and nothing else.
   EXPECT_EQ(found, 2u);
   EXPECT_EQ(result->detections.size(), 2u);
+}
+
+}  // namespace
+}  // namespace percept::recognition3d
+
+namespace percept::recognition3d {
+namespace {
+
+// Keypoint repeatability on the milk pair (exact pose): model keypoints
+// posed into the scene that have a scene keypoint within half a keypoint
+// cell, among those the scene sees. Uniform sampling and ISS, each with the
+// model's lengths on both sides (the scene downsampled to the model voxel,
+// as Recognize does).
+TEST(RecognitionData, KeypointRepeatabilityOnTheMilkPair) {
+  const std::string dir = kData + "/pcl-correspondence-grouping";
+  if (!std::filesystem::exists(dir + "/milk.pcd")) {
+    GTEST_SKIP() << "shared dataset not found: " << dir;
+  }
+  auto model_points = cloud::ReadCloud(dir + "/milk.pcd");
+  auto scene = cloud::ReadCloud(dir + "/milk_cartoon_all_small_clorox.pcd");
+  auto truth = cloud::ReadTransform(dir + "/gt_milk_to_scene.txt");
+  ASSERT_TRUE(model_points.ok() && scene.ok() && truth.ok());
+  auto model = BuildModel("milk", *model_points, ModelOptions{});
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  auto surface = cloud::VoxelDownsample(*scene, model->options.voxel);
+  ASSERT_TRUE(surface.ok());
+  for (KeypointMethod method : {KeypointMethod::kUniform, KeypointMethod::kIss}) {
+    KeypointOptions ko;
+    ko.method = method;
+    ko.radius = model->options.keypoint_radius;
+    auto mk = DetectKeypoints(model->surface, ko);
+    auto sk = DetectKeypoints(*surface, ko);
+    ASSERT_TRUE(mk.ok() && sk.ok());
+    const Repeatability r =
+        KeypointRepeatability(model->surface, *mk, *surface, *sk, *truth, ko.radius / 2);
+    std::printf("%s: %zu model keypoints, %zu visible, %zu repeated: repeatability %.3f\n",
+                KeypointMethodName(method), r.model_keypoints, r.visible, r.repeated, r.rate);
+    // The model is a part of the scene: every model keypoint is visible.
+    EXPECT_EQ(r.visible, r.model_keypoints);
+    // Measured 2026-12-14: uniform 0.856, ISS 0.643.
+    EXPECT_GE(r.rate, 0.5) << KeypointMethodName(method);
+  }
 }
 
 }  // namespace
