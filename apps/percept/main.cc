@@ -465,6 +465,26 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(0.0, 1e3));
   AddGeneratedRunOptions(recognize, &recognize_args.workspace, &threads);
 
+  percept::app::Train3dArgs train3d_args;
+  auto* train3d = app.add_subcommand(
+      "train-3d", "build a 3D model library once (surfaces, keypoints, descriptors) for recognize");
+  train3d->add_option("--models", train3d_args.models, "a model file or a folder of them")->required();
+  train3d->add_option("--out", train3d_args.out, "the library file to write")->required();
+  train3d->add_option("--units", train3d_args.units, "units of the model files")
+      ->check(CLI::IsMember({"m", "cm", "mm"}));
+  train3d->add_option("--keypoints", train3d_args.keypoints, "uniform or iss")
+      ->check(CLI::IsMember({"uniform", "iss"}));
+  train3d->add_option("--descriptor", train3d_args.descriptor, "shot, fpfh or spin")
+      ->check(CLI::IsMember({"shot", "fpfh", "spin"}));
+  train3d->add_option("--keypoint-radius", train3d_args.keypoint_radius,
+                      "keypoint cell in metres (0: model diameter / 20)")
+      ->check(CLI::Range(0.0, 1e3));
+  train3d->add_option("--descriptor-radius", train3d_args.descriptor_radius,
+                      "descriptor support radius in metres (0: model diameter / 5)")
+      ->check(CLI::Range(0.0, 1e3));
+  train3d->add_option("--threads", train3d_args.threads, "worker threads; 0 = all cores")
+      ->check(CLI::NonNegativeNumber);
+
   percept::app::TrainLandmarksArgs train_lm_args;
   auto* train_lm = app.add_subcommand(
       "train-landmarks", "train a landmark model on NAME.jpg + NAME.pts pairs (68 lines x y)");
@@ -507,6 +527,7 @@ int main(int argc, char** argv) {
     }
     if (app.got_subcommand("ba")) return RunBa(ba_args);
     if (app.got_subcommand("train-landmarks")) return percept::app::RunTrainLandmarks(train_lm_args);
+    if (app.got_subcommand("train-3d")) return percept::app::RunTrain3d(train3d_args);
     if (app.got_subcommand("stages")) {
       if (markdown) {
         std::cout << percept::pipeline::StagesMarkdown(registry);

@@ -8,10 +8,64 @@
 
 #include "command_util.h"
 #include "percept/core/strings.h"
+#include "percept/recognition3d/model_io.h"
+#include "percept/recognition3d/recognizer.h"
 
 namespace percept::app {
 
 namespace fs = std::filesystem;
+
+int RunTrain3d(const Train3dArgs& args) {
+  std::error_code ec;
+  if (!fs::exists(args.models, ec)) {
+    std::cerr << "percept train-3d: --models " << args.models << ": no such file or folder\n";
+    return 2;
+  }
+  if (fs::is_directory(args.out, ec)) {
+    std::cerr << "percept train-3d: --out " << args.out << ": is a folder, expected a file name\n";
+    return 2;
+  }
+  auto units = cloud::UnitsFromName(args.units);
+  auto descriptor = recognition3d::DescriptorTypeFromName(args.descriptor);
+  auto keypoints = recognition3d::KeypointMethodFromName(args.keypoints);
+  for (const Status& s : {units.status(), descriptor.status(), keypoints.status()}) {
+    if (!s.ok()) {
+      std::cerr << "percept train-3d: " << s.message() << "\n";
+      return 2;
+    }
+  }
+  auto files = recognition3d::ModelFiles(args.models);
+  if (!files.ok()) {
+    std::cerr << "percept train-3d: " << files.status().message() << "\n";
+    return 2;
+  }
+  recognition3d::ModelOptions options;
+  options.descriptor = *descriptor;
+  options.keypoints = *keypoints;
+  options.keypoint_radius = args.keypoint_radius;
+  options.descriptor_radius = args.descriptor_radius;
+  options.threads = args.threads;
+  std::vector<std::string> warnings;
+  auto models = recognition3d::BuildModels(*files, *units, options, &warnings);
+  for (const std::string& w : warnings) std::cerr << "percept train-3d: warning: " << w << "\n";
+  if (!models.ok()) {
+    std::cerr << "percept train-3d: " << models.status().message() << "\n";
+    return 1;
+  }
+  if (Status s = recognition3d::WriteModelLibrary(args.out, *models); !s.ok()) {
+    std::cerr << "percept train-3d: " << s.message() << "\n";
+    return 1;
+  }
+  for (const auto& m : *models) {
+    std::cout << m.name << ": " << m.surface.size() << " surface points, " << m.keypoints.size()
+              << " keypoints, " << m.descriptors.NumValid() << " "
+              << recognition3d::DescriptorTypeName(m.options.descriptor)
+              << " descriptors, diameter " << m.diameter << " m\n";
+  }
+  std::cout << "library " << args.out << " (version " << recognition3d::kModelLibraryVersion
+            << ", " << models->size() << " models)\n";
+  return 0;
+}
 
 std::string RecognizeConfigYaml(const RecognizeArgs& args, std::string* error) {
   *error = MissingFile({{"--scene", args.scene}});

@@ -25,6 +25,23 @@ struct RecognizeArgs {
   std::string workspace;
 };
 
+struct Train3dArgs {
+  std::string models;                 // model file or folder
+  std::string out;                    // library file
+  std::string units = "m";
+  std::string keypoints = "uniform";
+  std::string descriptor = "shot";
+  double keypoint_radius = 0;
+  double descriptor_radius = 0;
+  int threads = 0;
+};
+
+// `percept train-3d --models DIR --out LIB`: builds every model once (surface,
+// keypoints, descriptors) and writes the versioned library that `percept
+// recognize --models LIB` reads. Exit 2 for usage errors, 1 for a model that
+// cannot be built or an unwritable output.
+int RunTrain3d(const Train3dArgs& args);
+
 std::string RecognizeConfigYaml(const RecognizeArgs& args, std::string* error);
 int FinishRecognize(const RecognizeArgs& args, const pipeline::RunReport& report);
 

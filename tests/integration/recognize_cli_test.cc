@@ -52,6 +52,32 @@ TEST(RecognizeCli, MilkCartonDetectionsJsonAndOverlay) {
   EXPECT_GT(best["verification"]["supported"].get<int>(), 0);
 }
 
+TEST(RecognizeCli, Train3dLibraryIsUsedAndCheckedByRecognize) {
+  if (!fs::exists(kMilk + "/milk.pcd")) GTEST_SKIP() << "shared dataset not found: " << kMilk;
+  const std::string dir = FreshDir("lib");
+  auto r = RunPercept({"train-3d", "--models", kMilk + "/milk.pcd", "--out", dir + "/milk.r3d"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("version 1"), std::string::npos) << r.out;
+  r = RunPercept({"recognize", "--scene", kMilk + "/milk_cartoon_all_small_clorox.pcd", "--models",
+                  dir + "/milk.r3d", "--out", dir + "/out"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream in(dir + "/out/detections.json");
+  const nlohmann::json d = nlohmann::json::parse(in);
+  ASSERT_GE(d["detections"].size(), 1u);
+  EXPECT_EQ(d["detections"][0]["model"], "milk");
+  // The library holds SHOT descriptors: asking for FPFH is refused.
+  r = RunPercept({"recognize", "--scene", kMilk + "/milk_cartoon_all_small_clorox.pcd", "--models",
+                  dir + "/milk.r3d", "--descriptor", "fpfh", "--out", dir + "/out2"});
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("built with other parameters"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir + "/out2/detections.json"));
+  // Usage errors.
+  r = RunPercept({"train-3d", "--models", dir + "/none", "--out", dir + "/x.r3d"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  r = RunPercept({"train-3d", "--models", kMilk + "/milk.pcd", "--out", dir});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+}
+
 TEST(RecognizeCli, BadInputIsAUsageError) {
   const std::string dir = FreshDir("bad");
   {

@@ -14,11 +14,14 @@
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
+#include "test_util.h"
+
 #include "percept/cloud/io.h"
 #include "percept/cloud/normals.h"
 #include "percept/cloud/registration.h"
 #include "percept/recognition3d/descriptors.h"
 #include "percept/recognition3d/keypoints.h"
+#include "percept/recognition3d/model_io.h"
 #include "percept/recognition3d/recognizer.h"
 
 namespace percept::recognition3d {
@@ -288,6 +291,61 @@ TEST(Recognize, BadInput) {
   ASSERT_TRUE(warned.ok()) << warned.status().ToString();
   ASSERT_FALSE(warned->warnings.empty());
   EXPECT_NE(warned->warnings[0].find("units"), std::string::npos);
+}
+
+TEST(ModelLibrary, RoundTripsAndRefusesOtherVersionsAndParameters) {
+  test::TempDir dir("r3dlib");
+  auto model = BuildModel("object", Ellipsoid(8000, 14), ModelOptions{});
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  const std::string path = dir.Sub("lib.r3d");
+  ASSERT_TRUE(WriteModelLibrary(path, {*model, *model}).ok());
+  EXPECT_TRUE(IsModelLibrary(path));
+  auto back = ReadModelLibrary(path);
+  ASSERT_TRUE(back.ok()) << back.status().ToString();
+  ASSERT_EQ(back->size(), 2u);
+  const Model& m = (*back)[1];
+  EXPECT_EQ(m.name, "object");
+  EXPECT_EQ(m.keypoints, model->keypoints);
+  EXPECT_EQ(m.surface.positions, model->surface.positions);
+  EXPECT_EQ(m.surface.normals, model->surface.normals);
+  EXPECT_EQ(m.descriptors.values, model->descriptors.values);
+  EXPECT_EQ(m.descriptors.frames, model->descriptors.frames);
+  EXPECT_EQ(m.descriptors.valid, model->descriptors.valid);
+  EXPECT_EQ(m.options.descriptor_radius, model->options.descriptor_radius);
+  EXPECT_EQ(m.diameter, model->diameter);
+  EXPECT_EQ(m.centroid, model->centroid);
+  // Asked for what it was built with (0 = whatever it was built with): OK;
+  // another descriptor or radius: refused, naming what differs.
+  ModelOptions same;
+  EXPECT_TRUE(CheckLibraryModel(m, same).ok());
+  same.descriptor_radius = m.options.descriptor_radius;
+  EXPECT_TRUE(CheckLibraryModel(m, same).ok());
+  ModelOptions other;
+  other.descriptor = DescriptorType::kFpfh;
+  other.descriptor_radius = 2 * m.options.descriptor_radius;
+  const Status refused = CheckLibraryModel(m, other);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.message().find("descriptor shot (asked: fpfh)"), std::string::npos)
+      << refused.message();
+  EXPECT_NE(refused.message().find("descriptor_radius"), std::string::npos) << refused.message();
+  // Another version: refused with the version named.
+  std::string bytes = test::Slurp(path);
+  std::string v2 = bytes;
+  v2[8] = 2;
+  test::Spit(dir.Sub("v2.r3d"), v2);
+  auto old = ReadModelLibrary(dir.Sub("v2.r3d"));
+  ASSERT_FALSE(old.ok());
+  EXPECT_NE(old.status().message().find("library version 2"), std::string::npos)
+      << old.status().message();
+  // Truncated: the byte offset is named.
+  test::Spit(dir.Sub("cut.r3d"), bytes.substr(0, bytes.size() / 2));
+  auto cut = ReadModelLibrary(dir.Sub("cut.r3d"));
+  ASSERT_FALSE(cut.ok());
+  EXPECT_NE(cut.status().message().find("byte"), std::string::npos) << cut.status().message();
+  // Not a library at all.
+  test::Spit(dir.Sub("cloud.xyz"), "0 0 0\n");
+  EXPECT_FALSE(IsModelLibrary(dir.Sub("cloud.xyz")));
+  EXPECT_FALSE(ReadModelLibrary(dir.Sub("cloud.xyz")).ok());
 }
 
 }  // namespace

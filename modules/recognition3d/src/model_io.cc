@@ -3,9 +3,12 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
+#include "percept/core/atomic_file.h"
+#include "percept/core/binary_io.h"
 #include "percept/core/strings.h"
 
 namespace percept::recognition3d {
@@ -84,6 +87,44 @@ StatusOr<std::vector<std::string>> ModelFiles(const std::string& path) {
   return files;
 }
 
+StatusOr<std::vector<Model>> BuildModels(const std::vector<std::string>& files, cloud::Units units,
+                                         const ModelOptions& options,
+                                         std::vector<std::string>* warnings) {
+  std::vector<Model> models;
+  for (const std::string& file : files) {
+    PERCEPT_ASSIGN_OR_RETURN(PointSet points, LoadModelPoints(file, units, warnings));
+    auto model = BuildModel(fs::path(file).stem().string(), points, options);
+    if (!model.ok()) return model.status().WithContext(file);
+    models.push_back(std::move(*model));
+  }
+  return models;
+}
+
+Status CheckLibraryModel(const Model& model, const ModelOptions& requested) {
+  std::string differs;
+  auto add = [&](const std::string& what) { differs += (differs.empty() ? "" : ", ") + what; };
+  if (requested.descriptor != model.options.descriptor) {
+    add(std::string("descriptor ") + DescriptorTypeName(model.options.descriptor) + " (asked: " +
+        DescriptorTypeName(requested.descriptor) + ")");
+  }
+  if (requested.keypoints != model.options.keypoints) {
+    add(std::string("keypoints ") + KeypointMethodName(model.options.keypoints) + " (asked: " +
+        KeypointMethodName(requested.keypoints) + ")");
+  }
+  auto length = [&](const char* name, double asked, double built) {
+    if (asked != 0 && std::abs(asked - built) > 1e-12 * std::max(1.0, built)) {
+      add(std::string(name) + " " + FormatNumber(built) + " (asked: " + FormatNumber(asked) + ")");
+    }
+  };
+  length("model_voxel", requested.voxel, model.options.voxel);
+  length("keypoint_radius", requested.keypoint_radius, model.options.keypoint_radius);
+  length("descriptor_radius", requested.descriptor_radius, model.options.descriptor_radius);
+  if (differs.empty()) return Status::Ok();
+  return FailedPrecondition("model '" + model.name + "' of the library was built with other parameters: " +
+                            differs + "; ask for what it was built with, or rebuild it with "
+                            "`percept train-3d`");
+}
+
 nlohmann::json DetectionsJson(const RecognitionResult& result, const std::vector<Model>& models) {
   using nlohmann::json;
   auto one = [&](const Detection& d) {
@@ -142,6 +183,148 @@ nlohmann::json DetectionsJson(const RecognitionResult& result, const std::vector
                    {"hypotheses", result.time_hypotheses_s},
                    {"verification", result.time_verify_s}};
   return out;
+}
+
+namespace {
+constexpr char kMagic[8] = {'P', 'R', 'C', 'P', 'T', '3', 'D', 'L'};
+}  // namespace
+
+bool IsModelLibrary(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  char magic[8] = {};
+  in.read(magic, 8);
+  return in.gcount() == 8 && std::equal(magic, magic + 8, kMagic);
+}
+
+Status WriteModelLibrary(const std::string& path, const std::vector<Model>& models) {
+  BinaryWriter w;
+  w.PutBytes(kMagic, 8);
+  w.Put<uint32_t>(kModelLibraryVersion);
+  w.Put<uint32_t>(static_cast<uint32_t>(models.size()));
+  for (const Model& m : models) {
+    w.PutString(m.name);
+    w.Put<uint32_t>(static_cast<uint32_t>(m.options.descriptor));
+    w.Put<uint32_t>(static_cast<uint32_t>(m.options.keypoints));
+    w.Put<double>(m.options.voxel);
+    w.Put<double>(m.options.keypoint_radius);
+    w.Put<double>(m.options.descriptor_radius);
+    w.Put<double>(m.options.min_surface_variation);
+    w.Put<int32_t>(m.options.normal_neighbors);
+    w.Put<double>(m.diameter);
+    for (int a = 0; a < 3; ++a) w.Put<double>(m.centroid(a));
+    for (int a = 0; a < 3; ++a) w.Put<double>(m.surface.origin(a));
+    const auto n = static_cast<uint64_t>(m.surface.size());
+    w.Put<uint64_t>(n);
+    w.PutBytes(m.surface.positions.data(), n * 3 * sizeof(double));
+    w.PutBytes(m.surface.normals.data(), n * 3 * sizeof(float));
+    w.Put<uint64_t>(m.keypoints.size());
+    for (int k : m.keypoints) w.Put<int32_t>(k);
+    w.Put<uint32_t>(static_cast<uint32_t>(m.descriptors.values.rows()));
+    for (char v : m.descriptors.valid) w.Put<uint8_t>(static_cast<uint8_t>(v));
+    w.PutBytes(m.descriptors.values.data(),
+               static_cast<size_t>(m.descriptors.values.size()) * sizeof(float));
+    w.Put<uint32_t>(static_cast<uint32_t>(m.descriptors.frames.cols() > 0 ? 9 : 0));
+    w.PutBytes(m.descriptors.frames.data(),
+               static_cast<size_t>(m.descriptors.frames.size()) * sizeof(float));
+  }
+  return WriteFileAtomic(path, w.data());
+}
+
+StatusOr<std::vector<Model>> ReadModelLibrary(const std::string& path) {
+  PERCEPT_ASSIGN_OR_RETURN(std::string data, ReadFile(path));
+  BinaryReader r(path, data);
+  char magic[8] = {};
+  PERCEPT_RETURN_IF_ERROR(r.GetBytes(magic, 8, "the magic bytes PRCPT3DL"));
+  if (!std::equal(magic, magic + 8, kMagic)) {
+    return r.Error(0, "expected a percept model library (magic PRCPT3DL, from `percept train-3d`)");
+  }
+  uint32_t version = 0, count = 0;
+  PERCEPT_RETURN_IF_ERROR(r.Get(&version, "the library version"));
+  if (version != kModelLibraryVersion) {
+    return r.Error(8, "library version " + std::to_string(version) + "; this percept reads version " +
+                          std::to_string(kModelLibraryVersion) +
+                          ": rebuild it with `percept train-3d`");
+  }
+  PERCEPT_RETURN_IF_ERROR(r.Get(&count, "the model count"));
+  PERCEPT_RETURN_IF_ERROR(r.CheckCount(count, 64, "models"));
+  std::vector<Model> models(count);
+  for (Model& m : models) {
+    PERCEPT_RETURN_IF_ERROR(r.GetString(&m.name, "a model name"));
+    uint32_t descriptor = 0, keypoints = 0;
+    const size_t type_at = r.offset();
+    PERCEPT_RETURN_IF_ERROR(r.Get(&descriptor, "the descriptor type"));
+    PERCEPT_RETURN_IF_ERROR(r.Get(&keypoints, "the keypoint method"));
+    if (descriptor > 2 || keypoints > 1) {
+      return r.Error(type_at, "expected a descriptor type 0-2 and a keypoint method 0-1, got " +
+                                  std::to_string(descriptor) + " and " + std::to_string(keypoints));
+    }
+    m.options.descriptor = static_cast<DescriptorType>(descriptor);
+    m.options.keypoints = static_cast<KeypointMethod>(keypoints);
+    PERCEPT_RETURN_IF_ERROR(r.Get(&m.options.voxel, "the voxel"));
+    PERCEPT_RETURN_IF_ERROR(r.Get(&m.options.keypoint_radius, "the keypoint radius"));
+    PERCEPT_RETURN_IF_ERROR(r.Get(&m.options.descriptor_radius, "the descriptor radius"));
+    PERCEPT_RETURN_IF_ERROR(r.Get(&m.options.min_surface_variation, "the surface variation"));
+    PERCEPT_RETURN_IF_ERROR(r.Get(&m.options.normal_neighbors, "the normal neighbours"));
+    PERCEPT_RETURN_IF_ERROR(r.Get(&m.diameter, "the diameter"));
+    for (int a = 0; a < 3; ++a) PERCEPT_RETURN_IF_ERROR(r.Get(&m.centroid(a), "the centroid"));
+    for (int a = 0; a < 3; ++a) PERCEPT_RETURN_IF_ERROR(r.Get(&m.surface.origin(a), "the origin"));
+    uint64_t n = 0;
+    PERCEPT_RETURN_IF_ERROR(r.Get(&n, "the point count"));
+    PERCEPT_RETURN_IF_ERROR(r.CheckCount(n, 3 * sizeof(double) + 3 * sizeof(float), "points"));
+    m.surface.positions.resize(3, static_cast<Eigen::Index>(n));
+    m.surface.normals.resize(3, static_cast<Eigen::Index>(n));
+    PERCEPT_RETURN_IF_ERROR(r.GetBytes(m.surface.positions.data(), n * 3 * sizeof(double), "positions"));
+    PERCEPT_RETURN_IF_ERROR(r.GetBytes(m.surface.normals.data(), n * 3 * sizeof(float), "normals"));
+    uint64_t nk = 0;
+    PERCEPT_RETURN_IF_ERROR(r.Get(&nk, "the keypoint count"));
+    PERCEPT_RETURN_IF_ERROR(r.CheckCount(nk, sizeof(int32_t) + 1, "keypoints"));
+    m.keypoints.resize(nk);
+    for (uint64_t k = 0; k < nk; ++k) {
+      const size_t at = r.offset();
+      int32_t idx = 0;
+      PERCEPT_RETURN_IF_ERROR(r.Get(&idx, "a keypoint index"));
+      if (idx < 0 || static_cast<uint64_t>(idx) >= n) {
+        return r.Error(at, "expected a keypoint index below the " + std::to_string(n) +
+                               " points, got " + std::to_string(idx));
+      }
+      m.keypoints[k] = idx;
+    }
+    uint32_t bins = 0;
+    const size_t bins_at = r.offset();
+    PERCEPT_RETURN_IF_ERROR(r.Get(&bins, "the descriptor size"));
+    DescriptorOptions dop;
+    dop.type = m.options.descriptor;
+    if (bins == 0 || (m.options.descriptor != DescriptorType::kSpin &&
+                      static_cast<int>(bins) != DescriptorSize(dop))) {
+      return r.Error(bins_at, std::string("expected the bin count of ") +
+                                  DescriptorTypeName(m.options.descriptor) + ", got " +
+                                  std::to_string(bins));
+    }
+    m.descriptors.type = m.options.descriptor;
+    m.descriptors.valid.resize(nk);
+    for (uint64_t k = 0; k < nk; ++k) {
+      uint8_t v = 0;
+      PERCEPT_RETURN_IF_ERROR(r.Get(&v, "a validity flag"));
+      m.descriptors.valid[k] = v ? 1 : 0;
+    }
+    PERCEPT_RETURN_IF_ERROR(r.CheckCount(nk, bins * sizeof(float), "descriptors"));
+    m.descriptors.values.resize(bins, static_cast<Eigen::Index>(nk));
+    PERCEPT_RETURN_IF_ERROR(
+        r.GetBytes(m.descriptors.values.data(), nk * bins * sizeof(float), "descriptor values"));
+    uint32_t frame_rows = 0;
+    const size_t frames_at = r.offset();
+    PERCEPT_RETURN_IF_ERROR(r.Get(&frame_rows, "the frame rows"));
+    if (frame_rows != 0 && frame_rows != 9) {
+      return r.Error(frames_at, "expected 0 or 9 frame rows, got " + std::to_string(frame_rows));
+    }
+    if (frame_rows == 9) {
+      m.descriptors.frames.resize(9, static_cast<Eigen::Index>(nk));
+      PERCEPT_RETURN_IF_ERROR(
+          r.GetBytes(m.descriptors.frames.data(), nk * 9 * sizeof(float), "frames"));
+    }
+  }
+  PERCEPT_RETURN_IF_ERROR(r.ExpectEnd());
+  return models;
 }
 
 PointSet OverlayCloud(const PointSet& scene, const std::vector<Model>& models,

@@ -30,8 +30,6 @@ Status Run(pipeline::StageContext& ctx) {
   read.drop_non_finite = false;
   PERCEPT_ASSIGN_OR_RETURN(PointSet scene, cloud::ReadCloud(ctx.InputPath("cloud"), read));
   PERCEPT_ASSIGN_OR_RETURN(cloud::Units units, cloud::UnitsFromName(p["units"]));
-  PERCEPT_ASSIGN_OR_RETURN(std::vector<std::string> files,
-                           recognition3d::ModelFiles(p["models"].get<std::string>()));
   recognition3d::ModelOptions mo;
   PERCEPT_ASSIGN_OR_RETURN(mo.descriptor,
                            recognition3d::DescriptorTypeFromName(p["descriptor"]));
@@ -42,16 +40,18 @@ Status Run(pipeline::StageContext& ctx) {
   mo.threads = ctx.threads();
   std::vector<recognition3d::Model> models;
   std::vector<std::string> warnings;
-  for (const std::string& file : files) {
-    PERCEPT_ASSIGN_OR_RETURN(PointSet points, recognition3d::LoadModelPoints(file, units, &warnings));
-    const std::string name = fs::path(file).stem().string();
-    auto model = recognition3d::BuildModel(name, points, mo);
-    if (!model.ok()) return model.status().WithContext(file);
-    spdlog::info("recognize_3d: model {}: {} surface points, {} keypoints, {} descriptors, "
-                 "diameter {:.4g} m",
-                 name, model->surface.size(), model->keypoints.size(),
-                 model->descriptors.NumValid(), model->diameter);
-    models.push_back(std::move(*model));
+  const std::string models_path = p["models"].get<std::string>();
+  if (!fs::is_directory(models_path) && recognition3d::IsModelLibrary(models_path)) {
+    // A library from `percept train-3d`: its models as they were built; the
+    // stage's model parameters must agree with it.
+    PERCEPT_ASSIGN_OR_RETURN(models, recognition3d::ReadModelLibrary(models_path));
+    for (const auto& m : models) {
+      PERCEPT_RETURN_IF_ERROR(recognition3d::CheckLibraryModel(m, mo).WithContext(models_path));
+    }
+    spdlog::info("recognize_3d: {} models from the library {}", models.size(), models_path);
+  } else {
+    PERCEPT_ASSIGN_OR_RETURN(std::vector<std::string> files, recognition3d::ModelFiles(models_path));
+    PERCEPT_ASSIGN_OR_RETURN(models, recognition3d::BuildModels(files, units, mo, &warnings));
   }
   recognition3d::RecognitionOptions ro;
   if (p["orientation"] == "outward") {
@@ -113,7 +113,8 @@ pipeline::StageDef Recognize3dStage() {
       "RANSAC + ICP poses, hypothesis verification";
   def.params = {
       ParamSpec::Path("models", pipeline::PathKind::kExistingPath).Required().Doc(
-          "a model file or a folder of them (meshes .ply .obj .stl .off; clouds .ply .pcd .xyz)"),
+          "a model file, a folder of them (meshes .ply .obj .stl .off; clouds .ply .pcd .xyz), "
+          "or a model library from `percept train-3d`"),
       ParamSpec::Enum("units", "m", {"m", "cm", "mm"}).Doc("units of the model files"),
       ParamSpec::Enum("descriptor", "shot", {"shot", "fpfh", "spin"}).Doc(
           "local descriptor: SHOT (352), FPFH (33) or spin images (153)"),

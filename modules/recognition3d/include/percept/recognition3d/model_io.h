@@ -10,8 +10,23 @@
 //   DetectionsJson   the contract of detections.json (docs/recognition3d.md).
 //   OverlayCloud     the scene in grey with each accepted detection's posed
 //                    model in its own colour.
+//   Model libraries  built models (surface with normals, keypoints,
+//                    descriptors, the options they were built with) in one
+//                    versioned binary file, so that `percept train-3d` does
+//                    the model work once. Layout (little endian): "PRCPT3DL",
+//                    u32 version (kModelLibraryVersion), u32 model count; per
+//                    model: name; descriptor type, keypoint method (u32);
+//                    voxel, keypoint radius, descriptor radius, minimum
+//                    surface variation (f64); normal neighbours (i32);
+//                    diameter, centroid xyz, origin xyz (f64); u64 points,
+//                    positions (f64 x 3), normals (f32 x 3); u64 keypoints
+//                    (i32 each); u32 bins, valid flags (u8), values (f32),
+//                    u32 frame rows (9 or 0) and the frames (f32). Readers
+//                    refuse another version, and name the byte offset of a
+//                    truncated or inconsistent record.
 #pragma once
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -31,7 +46,26 @@ StatusOr<PointSet> LoadModelPoints(const std::string& path, cloud::Units units,
 // sorted; a path that is a file is returned alone. NotFound when none.
 StatusOr<std::vector<std::string>> ModelFiles(const std::string& path);
 
+// BuildModel on each file (named by its stem), with the files' warnings.
+// A failure names the file.
+StatusOr<std::vector<Model>> BuildModels(const std::vector<std::string>& files, cloud::Units units,
+                                         const ModelOptions& options,
+                                         std::vector<std::string>* warnings = nullptr);
+
+// OK when `requested` asks for what the library model was built with: the
+// same descriptor and keypoint method, and any length given (non-zero)
+// equal to the model's. Otherwise FailedPrecondition saying what differs and
+// how to rebuild.
+Status CheckLibraryModel(const Model& model, const ModelOptions& requested);
+
 nlohmann::json DetectionsJson(const RecognitionResult& result, const std::vector<Model>& models);
+
+constexpr uint32_t kModelLibraryVersion = 1;
+
+Status WriteModelLibrary(const std::string& path, const std::vector<Model>& models);
+StatusOr<std::vector<Model>> ReadModelLibrary(const std::string& path);
+// True when the file starts with the library's magic bytes.
+bool IsModelLibrary(const std::string& path);
 
 PointSet OverlayCloud(const PointSet& scene, const std::vector<Model>& models,
                       const std::vector<Detection>& detections);
