@@ -78,6 +78,28 @@ TEST(RecognizeCli, Train3dLibraryIsUsedAndCheckedByRecognize) {
   EXPECT_EQ(r.exit_code, 2) << r.err;
 }
 
+TEST(RecognizeCli, AFolderOfModelsOfDifferentSizes) {
+  const std::string bunny = std::string(PERCEPT_SHARED_DATASETS) + "/3d/bunny/bun_zipper.ply";
+  if (!fs::exists(kMilk + "/milk.pcd") || !fs::exists(bunny)) {
+    GTEST_SKIP() << "shared dataset not found: " << kMilk << " or " << bunny;
+  }
+  // Models of 0.25 m (the carton) and 0.20 m (the bunny) share their
+  // lengths; the carton is found, the bunny (absent) is not.
+  const std::string dir = FreshDir("folder");
+  fs::create_directories(dir + "/models");
+  fs::create_symlink(kMilk + "/milk.pcd", dir + "/models/milk.pcd");
+  fs::create_symlink(bunny, dir + "/models/bunny.ply");
+  const auto r = RunPercept({"recognize", "--scene", kMilk + "/milk_cartoon_all_small_clorox.pcd",
+                             "--models", dir + "/models", "--out", dir + "/out"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream in(dir + "/out/detections.json");
+  const nlohmann::json d = nlohmann::json::parse(in);
+  ASSERT_EQ(d["models"].size(), 2u);
+  ASSERT_GE(d["detections"].size(), 1u);
+  EXPECT_EQ(d["detections"][0]["model"], "milk");
+  for (const auto& det : d["detections"]) EXPECT_NE(det["model"], "bunny");
+}
+
 TEST(RecognizeCli, BadInputIsAUsageError) {
   const std::string dir = FreshDir("bad");
   {

@@ -90,11 +90,25 @@ StatusOr<std::vector<std::string>> ModelFiles(const std::string& path) {
 StatusOr<std::vector<Model>> BuildModels(const std::vector<std::string>& files, cloud::Units units,
                                          const ModelOptions& options,
                                          std::vector<std::string>* warnings) {
-  std::vector<Model> models;
+  // One scene is described once for all models, so they share their
+  // lengths: those left at 0 follow the largest diameter of the set.
+  std::vector<PointSet> points;
+  double diameter = 0;
   for (const std::string& file : files) {
-    PERCEPT_ASSIGN_OR_RETURN(PointSet points, LoadModelPoints(file, units, warnings));
-    auto model = BuildModel(fs::path(file).stem().string(), points, options);
-    if (!model.ok()) return model.status().WithContext(file);
+    PERCEPT_ASSIGN_OR_RETURN(PointSet p, LoadModelPoints(file, units, warnings));
+    diameter = std::max(diameter, CloudDiameter(p));
+    points.push_back(std::move(p));
+  }
+  ModelOptions shared = options;
+  if (diameter > 0) {
+    if (shared.voxel == 0) shared.voxel = diameter / 100;
+    if (shared.keypoint_radius == 0) shared.keypoint_radius = diameter / 20;
+    if (shared.descriptor_radius == 0) shared.descriptor_radius = diameter / 5;
+  }
+  std::vector<Model> models;
+  for (size_t i = 0; i < files.size(); ++i) {
+    auto model = BuildModel(fs::path(files[i]).stem().string(), points[i], shared);
+    if (!model.ok()) return model.status().WithContext(files[i]);
     models.push_back(std::move(*model));
   }
   return models;

@@ -47,7 +47,10 @@ StatusOr<PointSet> LoadModelPoints(const std::string& path, cloud::Units units,
 StatusOr<std::vector<std::string>> ModelFiles(const std::string& path);
 
 // BuildModel on each file (named by its stem), with the files' warnings.
-// A failure names the file.
+// The models share their lengths (recognition describes the scene once for
+// all of them): those left at 0 follow the largest diameter of the set
+// (voxel D/100, keypoint cell D/20, descriptor radius D/5). A failure names
+// the file.
 StatusOr<std::vector<Model>> BuildModels(const std::vector<std::string>& files, cloud::Units units,
                                          const ModelOptions& options,
                                          std::vector<std::string>* warnings = nullptr);
