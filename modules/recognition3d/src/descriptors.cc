@@ -179,17 +179,15 @@ StatusOr<Descriptors> ComputeDescriptors(const PointSet& surface, const std::vec
     return Status::Ok();
   }));
 
+  // Keypoints with a non-finite position (kp -1, never valid) are computed
+  // on a placeholder point and then discarded.
+  std::vector<int> kp_safe = kp;
+  for (int& k : kp_safe) k = std::max(k, 0);
   if (options.type == DescriptorType::kSpin) {
     out.valid = enough;
-    std::vector<int> kp_safe = kp;
-    for (int& k : kp_safe) k = std::max(k, 0);
     SpinImages(local, normals, tree, kp_safe, options, &out);
     return out;
   }
-  // PCL: every keypoint with a finite position (invalid ones are computed
-  // on a placeholder and then discarded).
-  std::vector<int> kp_safe = kp;
-  for (int& k : kp_safe) k = std::max(k, 0);
   // PCL wants finite normals on its search surface: NaN ones are replaced
   // by an arbitrary unit vector, which only affects neighbourhoods that hold
   // such points (the rare ones with fewer than 3 neighbours).

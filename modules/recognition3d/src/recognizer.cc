@@ -31,11 +31,28 @@ double Seconds(Clock::time_point start) {
 
 bool IsCancelled(const std::function<bool()>& cancelled) { return cancelled && cancelled(); }
 
-Eigen::Matrix4d Rigid(const Eigen::Matrix3d& r, const Eigen::Vector3d& t) {
-  Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
-  m.topLeftCorner<3, 3>() = r;
-  m.topRightCorner<3, 1>() = t;
-  return m;
+// Of `order` (indices, best first), those whose pose (pose_of(i)) is not
+// within max_rotation_deg and max_translation_fraction * diameter (at
+// `centre`) of an earlier kept one; at most `cap` (0: no limit).
+template <typename PoseOf>
+std::vector<size_t> DistinctPoses(const std::vector<size_t>& order, const PoseOf& pose_of,
+                                  double diameter, const Eigen::Vector3d& centre,
+                                  double max_rotation_deg, double max_translation_fraction,
+                                  size_t cap = 0) {
+  std::vector<size_t> kept;
+  for (size_t i : order) {
+    bool duplicate = false;
+    for (size_t k : kept) {
+      if (IsCorrectPose(pose_of(i), pose_of(k), diameter, centre, max_rotation_deg,
+                        max_translation_fraction)) {
+        duplicate = true;
+        break;
+      }
+    }
+    if (!duplicate) kept.push_back(i);
+    if (cap > 0 && kept.size() >= cap) break;
+  }
+  return kept;
 }
 
 // Everything Recognize derives from the models once: the resolved lengths.
@@ -276,11 +293,10 @@ Hypothesis Verify(const Model& model, const Eigen::Matrix4d& pose, const Prepare
     }
   }
   std::sort(clutter.begin(), clutter.end());
-  std::vector<int> clutter_only = std::move(clutter);
   v.explained = explained.size();
-  v.clutter = clutter_only.size();
+  v.clutter = clutter.size();
   h.explained = std::move(explained);
-  h.clutter = std::move(clutter_only);
+  h.clutter = std::move(clutter);
   h.detection.score = v.facing ? static_cast<double>(v.supported) / static_cast<double>(v.facing) : 0.0;
   return h;
 }
@@ -380,11 +396,12 @@ void OrientOutward(PointSet* cloud, double cell) {
   }
 }
 
-// InvalidArgument unless `v` is a finite length >= 0 (0 meaning automatic).
+// InvalidArgument unless `v` is a finite length >= 0 (what 0 means is the
+// option's own).
 Status CheckLength(const char* who, const char* name, double v) {
   if (!(v >= 0) || !std::isfinite(v)) {
     return InvalidArgument(std::string(who) + ": " + name +
-                           " must be a finite length >= 0 (0 = automatic, from the models), got " +
+                           " must be a finite length >= 0 (metres), got " +
                            FormatNumber(v));
   }
   return Status::Ok();
@@ -705,7 +722,7 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
       ro.ransac.max_iterations = 2000;
       auto fit = geometry::EstimateSim3Robust(src, dst, ro);
       if (!fit.ok()) return Status::Ok();
-      fits[ci].pose = Rigid(fit->sim3.rotation.toRotationMatrix(), fit->sim3.translation);
+      fits[ci].pose = fit->sim3.Matrix();  // scale 1: rigid
       fits[ci].inliers = fit->num_inliers;
       fits[ci].size = cluster.size();
       return Status::Ok();
@@ -750,22 +767,11 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
     // Fits of one instance (within 10 degrees and a fifth of the diameter
     // of a better-ranked one) would converge to one pose under ICP: only
     // the best-ranked is refined.
-    {
-      std::vector<size_t> distinct;
-      for (size_t ci : ranked) {
-        bool duplicate = false;
-        for (size_t k : distinct) {
-          if (IsCorrectPose(fits[ci].pose, fits[k].pose, model.diameter,
-                            model.centroid - model.surface.origin, 10.0, 0.2)) {
-            duplicate = true;
-            break;
-          }
-        }
-        if (!duplicate) distinct.push_back(ci);
-        if (distinct.size() >= static_cast<size_t>(options.max_hypotheses_per_model)) break;
-      }
-      ranked = std::move(distinct);
-    }
+    const Eigen::Vector3d centroid_local = model.centroid - model.surface.origin;
+    ranked = DistinctPoses(
+        ranked, [&](size_t ci) -> const Eigen::Matrix4d& { return fits[ci].pose; },
+        model.diameter, centroid_local, 10.0, 0.2,
+        static_cast<size_t>(options.max_hypotheses_per_model));
     // ICP on a crop of the scene and verification, in parallel.
     std::vector<Hypothesis> model_hyps(ranked.size());
     std::vector<char> ok(ranked.size(), 0);
@@ -773,14 +779,11 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
       if (IsCancelled(options.cancelled)) return Cancelled("recognition cancelled");
       const Fit& fit = fits[ranked[hi]];
       Eigen::Matrix4d pose = fit.pose;  // model local -> scene local
-      Detection det;
-      det.correspondences = fit.size;
-      det.ransac_inliers = fit.inliers;
+      double icp_fitness = 0, icp_rmse = 0;
       if (options.refine_icp) {
         // The scene around the hypothesis (within a diameter of its centre).
         const Eigen::Vector3d centre =
-            pose.topLeftCorner<3, 3>() * model.surface.positions.rowwise().mean() +
-            pose.topRightCorner<3, 1>();
+            pose.topLeftCorner<3, 3>() * centroid_local + pose.topRightCorner<3, 1>();
         std::vector<int> ball, near;
         std::vector<double> d2;
         scene.tree.Radius(centre, model.diameter, &ball, &d2);
@@ -822,8 +825,8 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
           auto icp = cloud::Icp(crop, target, pose.inverse(), io);
           if (icp.ok()) {
             pose = icp->transformation.inverse();
-            det.icp_fitness = icp->fitness;
-            det.icp_rmse = icp->inlier_rmse;
+            icp_fitness = icp->fitness;
+            icp_rmse = icp->inlier_rmse;
           }
         }
       }
@@ -832,14 +835,15 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
       Detection& d = h.detection;
       d.model = model.name;
       d.model_index = static_cast<int>(mi);
-      d.correspondences = det.correspondences;
-      d.ransac_inliers = det.ransac_inliers;
-      d.icp_fitness = det.icp_fitness;
-      d.icp_rmse = det.icp_rmse;
+      d.correspondences = fit.size;
+      d.ransac_inliers = fit.inliers;
+      d.icp_fitness = icp_fitness;
+      d.icp_rmse = icp_rmse;
       // World coordinates: p_scene_world = R (p_model_world - model origin)
       // + t + scene origin.
-      const Eigen::Matrix3d r = pose.topLeftCorner<3, 3>();
-      d.pose = Rigid(r, pose.topRightCorner<3, 1>() + scene.cloud.origin - r * model.surface.origin);
+      d.pose = pose;
+      d.pose.topRightCorner<3, 1>() +=
+          scene.cloud.origin - pose.topLeftCorner<3, 3>() * model.surface.origin;
       d.passed = d.verification.support >= options.min_support &&
                  d.verification.violation <= options.max_violation;
       model_hyps[hi] = std::move(h);
@@ -848,28 +852,18 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
     }));
     // One hypothesis per instance: of poses that agree (5 degrees, a tenth of
     // the diameter) the best supported stays.
-    std::vector<int> order;
+    std::vector<size_t> order;
     for (size_t hi = 0; hi < ranked.size(); ++hi) {
-      if (ok[hi]) order.push_back(static_cast<int>(hi));
+      if (ok[hi]) order.push_back(hi);
     }
-    std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
-      return model_hyps[static_cast<size_t>(a)].detection.verification.supported >
-             model_hyps[static_cast<size_t>(b)].detection.verification.supported;
+    std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+      return model_hyps[a].detection.verification.supported >
+             model_hyps[b].detection.verification.supported;
     });
-    std::vector<int> kept;
-    for (int ci : order) {
-      Hypothesis& h = model_hyps[static_cast<size_t>(ci)];
-      bool duplicate = false;
-      for (int k : kept) {
-        if (IsCorrectPose(h.detection.pose, model_hyps[static_cast<size_t>(k)].detection.pose,
-                          model.diameter, model.centroid)) {
-          duplicate = true;
-          break;
-        }
-      }
-      if (duplicate) continue;
-      kept.push_back(ci);
-      hyps.push_back(std::move(h));
+    for (size_t hi : DistinctPoses(
+             order, [&](size_t i) -> const Eigen::Matrix4d& { return model_hyps[i].detection.pose; },
+             model.diameter, model.centroid, 5.0, 0.1)) {
+      hyps.push_back(std::move(model_hyps[hi]));
     }
     result.time_hypotheses_s += Seconds(hyp_start);
   }
