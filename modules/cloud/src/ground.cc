@@ -11,6 +11,7 @@
 
 #include "percept/cloud/kdtree.h"
 #include "percept/core/parallel.h"
+#include "percept/core/strings.h"
 
 namespace percept::cloud {
 namespace {
@@ -193,29 +194,23 @@ float Bilinear(const std::vector<float>& z, const Grid& g, double x, double y) {
                             fv * ((1 - fu) * at(c0, r1) + fu * at(c1, r1)));
 }
 
-std::string Num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof(buf), "%g", v);
-  return buf;
-}
-
 }  // namespace
 
 Status GroundOptions::Check() const {
   auto bad = [](const std::string& field, double value,
                 const std::string& accepted) {
-    return InvalidArgument("GroundOptions." + field + " = " + Num(value) +
+    return InvalidArgument("GroundOptions." + field + " = " + FormatNumber(value) +
                            ": expected " + accepted);
   };
   if (!(cell_size > 0) || !std::isfinite(cell_size))
     return bad("cell_size", cell_size, "a finite value > 0 (metres)");
   if (!(max_window >= cell_size) || !std::isfinite(max_window)) {
     return bad("max_window", max_window,
-               "a finite value >= cell_size (" + Num(cell_size) + " m)");
+               "a finite value >= cell_size (" + FormatNumber(cell_size) + " m)");
   }
   if (max_window / cell_size > 1000) {
     return bad("max_window", max_window,
-               "at most 1000 cells (cell_size " + Num(cell_size) + " m)");
+               "at most 1000 cells (cell_size " + FormatNumber(cell_size) + " m)");
   }
   if (!(slope > 0) || !std::isfinite(slope))
     return bad("slope", slope, "a finite value > 0 (rise over run)");
@@ -267,9 +262,9 @@ StatusOr<std::vector<bool>> ExtractGround(const PointSet& points,
   const double rows = std::floor((hi.y() - lo.y()) / g.cell) + 1;
   if (cols * rows > kMaxCells) {
     return FailedPrecondition(
-        "ExtractGround: a " + Num(hi.x() - lo.x()) + " x " +
-        Num(hi.y() - lo.y()) + " m extent at cell_size " + Num(g.cell) +
-        " m needs " + Num(cols * rows) +
+        "ExtractGround: a " + FormatNumber(hi.x() - lo.x()) + " x " +
+        FormatNumber(hi.y() - lo.y()) + " m extent at cell_size " + FormatNumber(g.cell) +
+        " m needs " + FormatNumber(cols * rows) +
         " cells, more than 5e7: raise cell_size or split the cloud");
   }
   g.cols = static_cast<int>(cols);

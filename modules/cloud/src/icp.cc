@@ -37,6 +37,7 @@
 #include "percept/cloud/kdtree.h"
 #include "percept/cloud/normals.h"
 #include "percept/core/parallel.h"
+#include "percept/core/strings.h"
 
 namespace percept::cloud {
 namespace {
@@ -56,12 +57,6 @@ constexpr size_t kMinPointToPlane = 6;
 // counts, tight criteria), where they make each pass several times cheaper.
 constexpr double kHintMotion = 0.25;
 constexpr double kMarginMotion = 1e-2;
-
-std::string Num(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
 
 double SecondsSince(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -508,9 +503,9 @@ void FillMetrics(const Metrics& m, double min_fitness, double max_distance, size
   result->median_nn_distance = m.median;
   result->success = m.fitness >= min_fitness && m.count > 0;
   if (!result->success) {
-    result->failure = "fitness " + Num(m.fitness) + " < min_fitness " + Num(min_fitness) + " (" +
+    result->failure = "fitness " + FormatNumber(m.fitness) + " < min_fitness " + FormatNumber(min_fitness) + " (" +
                       std::to_string(m.count) + " of " + std::to_string(n_source) +
-                      " source points have a target point within " + Num(max_distance) + " m)";
+                      " source points have a target point within " + FormatNumber(max_distance) + " m)";
   } else {
     result->failure.clear();
   }
@@ -552,7 +547,7 @@ RegistrationResult EvaluateRegistration(const PointSet& source, const PointSet& 
         : target.empty() ? "the target cloud is empty"
         : !transformation.allFinite()
             ? "the transformation is not finite"
-            : "max_correspondence_distance must be > 0, got " + Num(max_correspondence_distance);
+            : "max_correspondence_distance must be > 0, got " + FormatNumber(max_correspondence_distance);
     result.time_s = SecondsSince(start);
     return result;
   }

@@ -65,6 +65,7 @@
 #include "percept/core/point_set.h"
 #include "percept/core/status.h"
 #include "percept/geometry/ransac.h"
+#include "percept/core/strings.h"
 
 namespace percept::cloud {
 namespace {
@@ -72,12 +73,6 @@ namespace {
 using CloudXyz = pcl::PointCloud<pcl::PointXYZ>;
 using CloudNormal = pcl::PointCloud<pcl::Normal>;
 using CloudFpfh = pcl::PointCloud<pcl::FPFHSignature33>;
-
-std::string Num(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
 
 double Seconds(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -161,7 +156,7 @@ StatusOr<FeatureCloud> ComputeFeatures(const PointSet& input, const Eigen::Vecto
     return FailedPrecondition(std::string("GlobalRegistration: the ") + which + " cloud has " +
                               std::to_string(input.size()) + " points and " +
                               std::to_string(down.size()) + " after voxel downsampling at " +
-                              Num(voxel) + " m; FPFH features need at least " +
+                              FormatNumber(voxel) + " m; FPFH features need at least " +
                               std::to_string(kMinPoints) + " (use a smaller voxel)");
   }
 
@@ -223,8 +218,8 @@ StatusOr<FeatureCloud> ComputeFeatures(const PointSet& input, const Eigen::Vecto
         std::string("GlobalRegistration: only ") + std::to_string(keep.size()) + " of " +
         std::to_string(down.size()) + " " + which +
         " points have valid FPFH features (a normal needs 3 neighbours within normal_radius " +
-        Num(normal_radius) + " m); the cloud is too small or too sparse for voxel " +
-        Num(voxel) + " m");
+        FormatNumber(normal_radius) + " m); the cloud is too small or too sparse for voxel " +
+        FormatNumber(voxel) + " m");
   }
   out.points.resize(3, static_cast<Eigen::Index>(keep.size()));
   out.normals.resize(3, static_cast<Eigen::Index>(keep.size()));
@@ -371,39 +366,39 @@ Status GlobalOptions::Check() const {
   const auto finite_nonneg = [](double v) { return std::isfinite(v) && v >= 0; };
   if (!(std::isfinite(voxel) && voxel > 0)) {
     return InvalidArgument("GlobalOptions.voxel must be a finite number > 0 (metres), got " +
-                           Num(voxel));
+                           FormatNumber(voxel));
   }
   if (!finite_nonneg(normal_radius)) {
     return InvalidArgument(
         "GlobalOptions.normal_radius must be finite and >= 0 (metres; 0: 2 * voxel), got " +
-        Num(normal_radius));
+        FormatNumber(normal_radius));
   }
   if (!finite_nonneg(feature_radius)) {
     return InvalidArgument(
         "GlobalOptions.feature_radius must be finite and >= 0 (metres; 0: 5 * voxel), got " +
-        Num(feature_radius));
+        FormatNumber(feature_radius));
   }
   if (!finite_nonneg(max_correspondence_distance)) {
     return InvalidArgument(
         "GlobalOptions.max_correspondence_distance must be finite and >= 0 (metres; 0: 1.5 * "
         "voxel), got " +
-        Num(max_correspondence_distance));
+        FormatNumber(max_correspondence_distance));
   }
   if (max_iterations < 1) {
     return InvalidArgument("GlobalOptions.max_iterations must be >= 1, got " +
                            std::to_string(max_iterations));
   }
   if (!(confidence > 0 && confidence <= 1)) {
-    return InvalidArgument("GlobalOptions.confidence must be in (0, 1], got " + Num(confidence));
+    return InvalidArgument("GlobalOptions.confidence must be in (0, 1], got " + FormatNumber(confidence));
   }
   if (!(edge_similarity >= 0 && edge_similarity < 1)) {
     return InvalidArgument(
         "GlobalOptions.edge_similarity must be in [0, 1) (0 disables the edge-length "
         "prerejection), got " +
-        Num(edge_similarity));
+        FormatNumber(edge_similarity));
   }
   if (!(min_fitness >= 0 && min_fitness <= 1)) {
-    return InvalidArgument("GlobalOptions.min_fitness must be in [0, 1], got " + Num(min_fitness));
+    return InvalidArgument("GlobalOptions.min_fitness must be in [0, 1], got " + FormatNumber(min_fitness));
   }
   if (threads < 0) {
     return InvalidArgument("GlobalOptions.threads must be >= 0 (0: all cores), got " +
@@ -449,7 +444,7 @@ StatusOr<RegistrationResult> GlobalRegistration(const PointSet& source, const Po
                      std::to_string(tgt.points.cols()) +
                      " target points, at least 3 are needed: the clouds do not look alike at "
                      "feature_radius " +
-                     Num(feature_radius) + " m";
+                     FormatNumber(feature_radius) + " m";
     result.time_s = Seconds(start);
     return result;
   }
@@ -510,8 +505,8 @@ StatusOr<RegistrationResult> GlobalRegistration(const PointSet& source, const Po
     }
     result.transformation = LocalToWorld(model, frame);
     if (!result.success && result.failure.empty()) {
-      result.failure = "fitness " + Num(result.fitness) + " < min_fitness " +
-                       Num(options.min_fitness);
+      result.failure = "fitness " + FormatNumber(result.fitness) + " < min_fitness " +
+                       FormatNumber(options.min_fitness);
     }
   } else {
     result.success = false;

@@ -16,12 +16,6 @@
 namespace percept::cloud {
 namespace {
 
-std::string Num(double v) {
-  std::ostringstream s;
-  s << v;
-  return s.str();
-}
-
 template <typename E>
 StatusOr<E> FromName(const std::string& what, const std::string& name,
                      const std::vector<std::string>& names, const std::vector<E>& values) {
@@ -76,7 +70,7 @@ Status IcpOptions::Check() const {
   if (!(max_correspondence_distance > 0) || !std::isfinite(max_correspondence_distance)) {
     return InvalidArgument(
         "IcpOptions.max_correspondence_distance must be a finite value > 0 (metres), got " +
-        Num(max_correspondence_distance));
+        FormatNumber(max_correspondence_distance));
   }
   if (max_iterations < 1) {
     return InvalidArgument("IcpOptions.max_iterations must be >= 1, got " +
@@ -84,26 +78,26 @@ Status IcpOptions::Check() const {
   }
   if (!(relative_fitness >= 0) || !(relative_rmse >= 0)) {
     return InvalidArgument("IcpOptions.relative_fitness and relative_rmse must be >= 0, got " +
-                           Num(relative_fitness) + " and " + Num(relative_rmse));
+                           FormatNumber(relative_fitness) + " and " + FormatNumber(relative_rmse));
   }
   if (!(kernel_scale >= 0) || !std::isfinite(kernel_scale)) {
     return InvalidArgument(
         "IcpOptions.kernel_scale must be a finite value >= 0 (0: max_correspondence_distance / 3), "
         "got " +
-        Num(kernel_scale));
+        FormatNumber(kernel_scale));
   }
   for (size_t i = 0; i < voxel_levels.size(); ++i) {
     const double v = voxel_levels[i];
     if (!(v >= 0) || !std::isfinite(v)) {
       return InvalidArgument("IcpOptions.voxel_levels[" + std::to_string(i) +
                              "] must be a finite value >= 0 (metres; 0 = full resolution), got " +
-                             Num(v));
+                             FormatNumber(v));
     }
     if (i > 0 && !(v < voxel_levels[i - 1])) {
       return InvalidArgument(
           "IcpOptions.voxel_levels must be strictly decreasing (coarse to fine), "
           "but entry " +
-          std::to_string(i) + " (" + Num(v) + ") follows " + Num(voxel_levels[i - 1]));
+          std::to_string(i) + " (" + FormatNumber(v) + ") follows " + FormatNumber(voxel_levels[i - 1]));
     }
   }
   if (normal_neighbors < 3) {
@@ -111,7 +105,7 @@ Status IcpOptions::Check() const {
                            std::to_string(normal_neighbors));
   }
   if (!(min_fitness >= 0 && min_fitness <= 1)) {
-    return InvalidArgument("IcpOptions.min_fitness must be in [0, 1], got " + Num(min_fitness));
+    return InvalidArgument("IcpOptions.min_fitness must be in [0, 1], got " + FormatNumber(min_fitness));
   }
   if (threads < 0) {
     return InvalidArgument("IcpOptions.threads must be >= 0 (0: all cores), got " +
