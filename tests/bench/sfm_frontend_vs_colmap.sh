@@ -44,11 +44,12 @@ for entry in "${DATASETS[@]}"; do
   # The runner resets the kernel's peak-RSS counter before each stage (for per-stage peaks),
   # which also lowers what /usr/bin/time sees: take the largest of both.
   p_mem=$(/usr/bin/python3 -c "import json,sys; r=json.load(open(sys.argv[1])); print('%.0f' % max([float(sys.argv[2])] + [s.get('peak_rss_mb', 0) for s in r['stages']]))" "$TMP/$name-ws/report.json" "$(peak_mb "$TMP/p.time")")
-  read -r p_pairs p_inl < <(/usr/bin/python3 - "$TMP/$name-ws/report.json" <<'PY'
+  read -r p_pairs p_inl p_feat < <(/usr/bin/python3 - "$TMP/$name-ws/report.json" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
 m = [s for s in r["stages"] if s["id"] == "verification"][0]["metrics"]
-print(m["pairs_verified"], m["inliers_median"])
+f = [s for s in r["stages"] if s["id"] == "features"][0]["metrics"]
+print(m["pairs_verified"], m["inliers_median"], f["keypoints_median"])
 PY
 )
   p_stages=$(/usr/bin/python3 -c "import json,sys; r=json.load(open(sys.argv[1])); print(' '.join('%s=%.1fs' % (s['id'], s['wall_s']) for s in r['stages']))" "$TMP/$name-ws/report.json")
@@ -62,13 +63,15 @@ PY
       --SiftMatching.num_threads $THREADS > '$TMP/c2.log' 2>&1" 2> "$TMP/c.time"
   c_time=$(elapsed "$TMP/c.time"); c_mem=$(peak_mb "$TMP/c.time")
   c_pairs=$(sqlite3 "$db" "SELECT COUNT(*) FROM two_view_geometries WHERE config >= 2 AND rows >= 15;")
+  c_feat=$(sqlite3 "$db" "SELECT rows FROM keypoints ORDER BY rows;" \
+          | awk '{a[NR]=$1} END {print (NR==0)?0:a[int((NR+1)/2)]}')
   c_inl=$(sqlite3 "$db" "SELECT rows FROM two_view_geometries WHERE config >= 2 AND rows >= 15 ORDER BY rows;" \
           | awk '{a[NR]=$1} END {print (NR==0)?0:a[int((NR+1)/2)]}')
 
   ratio=$(echo "$p_time / $c_time" | bc -l)
-  printf '%s: percept %.1f s, peak %s MB, %s verified pairs, median %s inliers  [%s]\n' \
-    "$name" "$p_time" "$p_mem" "$p_pairs" "$p_inl" "$p_stages"
-  printf '%s: colmap  %.1f s, peak %s MB, %s verified pairs, median %s inliers\n' \
-    "$name" "$c_time" "$c_mem" "$c_pairs" "$c_inl"
+  printf '%s: percept %.1f s, peak %s MB, median %s features/image, %s verified pairs, median %s inliers  [%s]\n' \
+    "$name" "$p_time" "$p_mem" "$p_feat" "$p_pairs" "$p_inl" "$p_stages"
+  printf '%s: colmap  %.1f s, peak %s MB, median %s features/image, %s verified pairs, median %s inliers\n' \
+    "$name" "$c_time" "$c_mem" "$c_feat" "$c_pairs" "$c_inl"
   printf '%s: time ratio percept/colmap %.2f\n' "$name" "$ratio"
 done

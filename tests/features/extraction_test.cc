@@ -12,11 +12,14 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <limits>
+#include <map>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <random>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "percept/features/features.h"
@@ -119,6 +122,14 @@ void ExpectIdentical(const FeatureSet& a, const FeatureSet& b) {
   ASSERT_EQ(a.descriptors.rows(), b.descriptors.rows());
   ASSERT_EQ(a.descriptors.cols(), b.descriptors.cols());
   EXPECT_TRUE(a.descriptors == b.descriptors);
+}
+
+// The keypoint locations of a set (SIFT repeats a location once per dominant
+// orientation), as (x, y, scale) with how many features each has.
+std::map<std::tuple<float, float, float>, int> Locations(const FeatureSet& f) {
+  std::map<std::tuple<float, float, float>, int> out;
+  for (const Keypoint& k : f.keypoints) ++out[{k.x, k.y, k.scale}];
+  return out;
 }
 
 class PerType : public ::testing::TestWithParam<FeatureType> {};
@@ -333,13 +344,22 @@ TEST_P(PerType, MaxFeaturesIsExactAndSpread) {
     }
   }
   const std::string path = Save(dir, "quadrants.png", image);
-  auto all = ExtractFeatures(path, Options(GetParam(), 1000000));
+  FeatureOptions spread = Options(GetParam(), 1000000);
+  spread.selection = FeatureSelection::kScaleSpread;
+  auto all = ExtractFeatures(path, spread);
   ASSERT_TRUE(all.ok()) << all.status().ToString();
   ASSERT_GT(all->size(), 1000u);
-  auto few = ExtractFeatures(path, Options(GetParam(), 400));
+  spread.max_features = 400;
+  auto few = ExtractFeatures(path, spread);
   ASSERT_TRUE(few.ok());
-  ASSERT_EQ(few->size(), 400u);
-  ASSERT_EQ(few->descriptors.rows(), 400);
+  // 400 locations; SIFT gives up to 2 features (orientations) per location.
+  ASSERT_EQ(Locations(*few).size(), 400u);
+  if (IsBinaryDescriptor(GetParam())) {
+    ASSERT_EQ(few->size(), 400u);
+  } else {
+    ASSERT_LE(few->size(), 800u);
+  }
+  ASSERT_EQ(few->descriptors.rows(), static_cast<Eigen::Index>(few->size()));
   ASSERT_EQ(static_cast<size_t>(few->descriptors.cols()),
             DescriptorBytes(GetParam()));
   int quadrant[4] = {0, 0, 0, 0};
@@ -362,10 +382,79 @@ TEST_P(PerType, MaxFeaturesIsExactAndSpread) {
   }
   EXPECT_LT(strongest_outside, 100);
   // Asking for more than there are returns them all.
-  auto more = ExtractFeatures(
-      path, Options(GetParam(), static_cast<int>(all->size()) + 10));
+  spread.max_features = static_cast<int>(all->size()) + 10;
+  auto more = ExtractFeatures(path, spread);
   ASSERT_TRUE(more.ok());
   EXPECT_EQ(more->size(), all->size());
+}
+
+// kScale keeps exactly the max_features largest-scale locations (the whole
+// ranking, not a round-robin over parts of the image).
+TEST_P(PerType, ScaleSelectionKeepsTheLargestLocations) {
+  FeatureOptions o = Options(GetParam(), 1000000);
+  o.selection = FeatureSelection::kScale;
+  auto all = ExtractFeatures(kEmbedded + "/0001.jpg", o);
+  o.max_features = 500;
+  auto few = ExtractFeatures(kEmbedded + "/0001.jpg", o);
+  ASSERT_TRUE(all.ok() && few.ok()) << all.status().ToString();
+  const auto all_locations = Locations(*all);
+  const auto few_locations = Locations(*few);
+  ASSERT_GT(all_locations.size(), 1000u);
+  ASSERT_EQ(few_locations.size(), 500u);
+  std::vector<float> all_scales, few_scales;
+  for (const auto& [key, n] : all_locations) all_scales.push_back(std::get<2>(key));
+  for (const auto& [key, n] : few_locations) {
+    few_scales.push_back(std::get<2>(key));
+    ASSERT_EQ(all_locations.count(key), 1u);
+    ASSERT_EQ(all_locations.at(key), n);
+  }
+  std::sort(all_scales.rbegin(), all_scales.rend());
+  std::sort(few_scales.rbegin(), few_scales.rend());
+  all_scales.resize(few_scales.size());
+  EXPECT_EQ(few_scales, all_scales);
+}
+
+// kScaleLevels (the default, COLMAP's rule) keeps whole DoG levels from the
+// coarsest: at least max_features locations, and every location coarser than
+// the finest kept one. A keypoint's scale is within half a layer (2^(1/6))
+// of its level's, so each location larger than the smallest kept scale is in
+// a kept level. SIFT gives at most max_orientations features per location.
+TEST(Extraction, ScaleLevelsKeepWholeLevelsAndTwoOrientations) {
+  const std::string path = kEmbedded + "/0001.jpg";
+  FeatureOptions o = Options(FeatureType::kSift, 1000000);
+  ASSERT_EQ(o.selection, FeatureSelection::kScaleLevels);
+  o.selection = FeatureSelection::kScale;
+  auto all = ExtractFeatures(path, o);
+  o.selection = FeatureSelection::kScaleLevels;
+  o.max_features = 1000;
+  auto levels = ExtractFeatures(path, o);
+  o.max_orientations = 1;
+  auto single = ExtractFeatures(path, o);
+  ASSERT_TRUE(all.ok() && levels.ok() && single.ok()) << all.status().ToString();
+  const auto all_locations = Locations(*all);
+  const auto kept = Locations(*levels);
+  EXPECT_GE(kept.size(), 1000u);
+  EXPECT_LT(kept.size(), all_locations.size());
+  float smallest = std::numeric_limits<float>::max();
+  int repeated = 0;
+  for (const auto& [key, n] : kept) {
+    smallest = std::min(smallest, std::get<2>(key));
+    EXPECT_LE(n, 2);
+    repeated += n > 1;
+  }
+  EXPECT_GT(repeated, 0) << "no location with two orientations";
+  for (const auto& [key, n] : all_locations) {
+    if (std::get<2>(key) > smallest) {
+      ASSERT_EQ(kept.count(key), 1u) << "a location of scale " << std::get<2>(key)
+                                     << " was dropped, the smallest kept is " << smallest;
+    }
+  }
+  const auto single_locations = Locations(*single);
+  EXPECT_EQ(single_locations.size(), kept.size());
+  EXPECT_EQ(single->size(), single_locations.size());
+  FeatureOptions bad = o;
+  bad.max_orientations = 0;
+  EXPECT_NE(bad.Check().message().find("max_orientations"), std::string::npos);
 }
 
 TEST_P(PerType, Deterministic) {
@@ -392,7 +481,7 @@ TEST(Extraction, SiftAndRootSiftQuantisation) {
   auto sift = ExtractFeatures(path, Options(FeatureType::kSift, 2000));
   auto root = ExtractFeatures(path, Options(FeatureType::kRootSift, 2000));
   ASSERT_TRUE(sift.ok() && root.ok()) << sift.status().ToString();
-  ASSERT_EQ(sift->size(), 2000u);
+  ASSERT_GE(sift->size(), 2000u);
   ASSERT_EQ(root->size(), sift->size());
   int checked = 0;
   for (size_t i = 0; i < sift->size(); ++i) {
@@ -413,7 +502,7 @@ TEST(Extraction, SiftAndRootSiftQuantisation) {
     }
     ++checked;
   }
-  EXPECT_EQ(checked, 2000);
+  EXPECT_GE(checked, 2000);
 }
 
 // sift_octaves keeps the first octaves of the pyramid only: with 2 (the

@@ -11,7 +11,9 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <set>
 #include <string>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -166,9 +168,13 @@ TEST(HerzJesuFull, EightThousandSiftFeaturesAndGoodMatches) {
   FeatureSet f1, f2;
   ASSERT_NO_FATAL_FAILURE(Extract(images, &f1, &f2));
   // At 3072x2048 OpenCV's SIFT finds about 15-22 thousand keypoints, so the
-  // selection returns exactly max_features.
+  // selection (whole scale levels) keeps at least max_features locations,
+  // with up to two orientations each.
   for (const FeatureSet* f : {&f1, &f2}) {
-    EXPECT_EQ(f->size(), 8192u);
+    std::set<std::tuple<float, float, float>> locations;
+    for (const Keypoint& k : f->keypoints) locations.insert({k.x, k.y, k.scale});
+    EXPECT_GE(locations.size(), 8192u);
+    EXPECT_LE(f->size(), 2 * locations.size());
     EXPECT_EQ(f->image_width, 3072u);
     EXPECT_EQ(f->image_height, 2048u);
   }

@@ -31,7 +31,8 @@ struct PairCheck {
 // Runs the front end on `images` (sequential pairs) and compares each pair's
 // relative rotation with the ground truth in `gt_dir` (Strecha format).
 std::vector<PairCheck> RunAndCompare(const std::string& tag, const std::string& images,
-                                     const std::string& gt_dir, const std::string& params) {
+                                     const std::string& gt_dir, const std::string& params,
+                                     double max_error_px) {
   const std::string dir = (fs::path(::testing::TempDir()) / ("frontend_" + tag)).lexically_normal().string();
   fs::remove_all(dir);
   fs::create_directories(dir);
@@ -40,7 +41,8 @@ std::vector<PairCheck> RunAndCompare(const std::string& tag, const std::string& 
                                  << ", camera: {model: PINHOLE, params: [" << params << "], single: true}}\n"
                                  << "  - features: {max_features: 8192}\n"
                                  << "  - matching: {pairs: sequential, window: 1}\n"
-                                 << "  - verification: {min_inliers: 15, max_error_px: 4.0}\n";
+                                 << "  - verification: {min_inliers: 15, max_error_px: " << max_error_px
+                                 << "}\n";
   auto r = RunPercept({"run", dir + "/c.yaml"});
   EXPECT_EQ(r.exit_code, 0) << r.err;
   std::ifstream in(dir + "/ws/import_images/images.json");
@@ -74,7 +76,7 @@ TEST(FrontEnd, HerzJesuFullResolutionAdjacentPairs) {
   const std::string root = std::string(PERCEPT_SHARED_DATASETS) + "/sfm/herz-jesus-p8";
   if (!fs::exists(root + "/images/0000.jpg")) GTEST_SKIP() << "shared dataset absent: " << root;
   const auto checks = RunAndCompare("full", root + "/images", root + "/gt_dense_cameras",
-                                    "2759.48, 2764.16, 1520.69, 1006.81");
+                                    "2759.48, 2764.16, 1520.69, 1006.81", 4.0);
   ASSERT_EQ(checks.size(), 7u);
   for (const auto& c : checks) {
     EXPECT_EQ(c.config, "calibrated") << c.name1 << "-" << c.name2;
@@ -87,8 +89,11 @@ TEST(FrontEnd, HerzJesuFullResolutionAdjacentPairs) {
 
 TEST(FrontEnd, EmbeddedHalfResolutionAdjacentPairs) {
   const std::string root = std::string(PERCEPT_SOURCE_DIR) + "/datasets/herz-jesus-p8";
+  // 2 px here is the angular threshold of 4 px at full resolution. With 4 px
+  // the homography of the flat facade of images 5-7 explains 80-81% of the
+  // essential matrix's inliers, just over the planar threshold (0.8).
   const auto checks = RunAndCompare("half", root + "/images", root + "/gt",
-                                    "1379.74, 1382.08, 760.345, 503.405");
+                                    "1379.74, 1382.08, 760.345, 503.405", 2.0);
   ASSERT_EQ(checks.size(), 7u);
   for (const auto& c : checks) {
     EXPECT_EQ(c.config, "calibrated") << c.name1 << "-" << c.name2;

@@ -186,6 +186,19 @@ Detection Detect(const cv::Mat& image, const FeatureOptions& options) {
   return d;
 }
 
+// OpenCV packs a SIFT keypoint's octave and layer as octave | layer << 8,
+// the octave as a signed byte (-1 is the upsampled one).
+int SiftOctave(const cv::KeyPoint& kp) {
+  const int octave = kp.octave & 255;
+  return octave >= 128 ? octave - 256 : octave;
+}
+
+// The DoG level of an OpenCV SIFT keypoint, larger for coarser: its octave
+// and layer (1-3).
+int SiftLevel(const cv::KeyPoint& kp) {
+  return SiftOctave(kp) * 256 + ((kp.octave >> 8) & 255);
+}
+
 // Keeps the keypoints of the first `octaves` octaves of OpenCV's SIFT
 // pyramid, counted from its upsampled octave -1 (VLFeat's num_octaves with
 // first_octave -1, as COLMAP runs it).
@@ -193,9 +206,7 @@ void KeepSiftOctaves(int octaves, Detection* d) {
   std::vector<cv::KeyPoint> kept;
   cv::Mat descriptors;
   for (size_t i = 0; i < d->keypoints.size(); ++i) {
-    int octave = d->keypoints[i].octave & 255;  // OpenCV packs octave | layer << 8
-    if (octave >= 128) octave -= 256;           // a signed byte: -1 is the upsampled one
-    if (octave > octaves - 2) continue;
+    if (SiftOctave(d->keypoints[i]) > octaves - 2) continue;
     kept.push_back(d->keypoints[i]);
     descriptors.push_back(d->descriptors.row(static_cast<int>(i)));
   }
@@ -230,20 +241,32 @@ float ConventionOffset(FeatureType type, const cv::KeyPoint& kp,
 }
 
 // Keypoint selection: rank by scale or response (ties broken by the other,
-// then position and angle and index so that the order is total). With the
-// spread, bucket into a grid of about max_features / 4 square cells, then take
-// the best of every cell, the second best of every cell, ... (round-robin,
-// best first inside a round) until max_features. Returns indices in
-// selection order.
+// then position and angle and index so that the order is total). OpenCV's
+// SIFT repeats a keypoint once per dominant orientation; those repeats are
+// one location (they are adjacent in the ranking), and max_features counts
+// locations, each keeping at most max_orientations of its orientations (the
+// first by angle), as COLMAP's max_num_features and max_num_orientations do.
+// Without the spread, the first max_features locations are kept. With it,
+// the locations are bucketed into a grid of about max_features / 4 square
+// cells, then the best of every cell is taken, the second best of every
+// cell, ... (round-robin, best first inside a round) until max_features.
+// kScaleLevels (SIFT) ranks by DoG level first, coarsest first, and keeps
+// whole levels: COLMAP keeps levels from the coarsest until max_num_features
+// is exceeded, so its sets hold more than max_num_features locations
+// (10223 on Sceaux Castle's 100_7100.JPG at 8192); SIFT only. Returns
+// indices in selection order.
 std::vector<int> SelectKeypoints(const std::vector<cv::KeyPoint>& kps, int width,
-                                 int height, int max_features, FeatureSelection selection) {
+                                 int height, int max_features, int max_orientations,
+                                 FeatureSelection selection) {
   const int n = static_cast<int>(kps.size());
   std::vector<int> rank_order(static_cast<size_t>(n));
   std::iota(rank_order.begin(), rank_order.end(), 0);
   const bool by_scale = selection != FeatureSelection::kResponseSpread;
-  std::sort(rank_order.begin(), rank_order.end(), [&kps, by_scale](int a, int b) {
+  const bool by_level = selection == FeatureSelection::kScaleLevels;
+  std::sort(rank_order.begin(), rank_order.end(), [&kps, by_scale, by_level](int a, int b) {
     const cv::KeyPoint& ka = kps[static_cast<size_t>(a)];
     const cv::KeyPoint& kb = kps[static_cast<size_t>(b)];
+    if (by_level && SiftLevel(ka) != SiftLevel(kb)) return SiftLevel(ka) > SiftLevel(kb);
     if (by_scale && ka.size != kb.size) return ka.size > kb.size;
     if (ka.response != kb.response) return ka.response > kb.response;
     if (ka.size != kb.size) return ka.size > kb.size;
@@ -253,34 +276,68 @@ std::vector<int> SelectKeypoints(const std::vector<cv::KeyPoint>& kps, int width
     return a < b;
   });
 
-  const double cells = selection == FeatureSelection::kScale
-                          ? 1.0
-                          : std::max(1.0, std::floor(max_features / 4.0));
-  const double cell = std::sqrt(static_cast<double>(width) * height / cells);
-  const int nx = std::max(1, static_cast<int>(std::ceil(width / cell)));
-  const int ny = std::max(1, static_cast<int>(std::ceil(height / cell)));
-  std::vector<int> taken(static_cast<size_t>(nx) * static_cast<size_t>(ny), 0);
-  // round[i]: how many better keypoints share the cell of rank_order[i].
-  std::vector<int> round(static_cast<size_t>(n));
+  // Locations: [start, start + count) ranges of rank_order.
+  struct Location {
+    int start;
+    int count;
+  };
+  std::vector<Location> locations;
   for (int i = 0; i < n; ++i) {
-    const cv::KeyPoint& kp =
-        kps[static_cast<size_t>(rank_order[static_cast<size_t>(i)])];
-    const int cx =
-        std::clamp(static_cast<int>(std::floor(kp.pt.x / cell)), 0, nx - 1);
-    const int cy =
-        std::clamp(static_cast<int>(std::floor(kp.pt.y / cell)), 0, ny - 1);
-    round[static_cast<size_t>(i)] = taken[static_cast<size_t>(cy) * nx + cx]++;
+    const cv::KeyPoint& kp = kps[static_cast<size_t>(rank_order[static_cast<size_t>(i)])];
+    if (!locations.empty()) {
+      Location& last = locations.back();
+      const cv::KeyPoint& prev =
+          kps[static_cast<size_t>(rank_order[static_cast<size_t>(last.start)])];
+      if (kp.pt == prev.pt && kp.size == prev.size && kp.response == prev.response &&
+          kp.octave == prev.octave) {
+        ++last.count;
+        continue;
+      }
+    }
+    locations.push_back({i, 1});
   }
-  std::vector<int> by_round(static_cast<size_t>(n));
-  std::iota(by_round.begin(), by_round.end(), 0);
-  std::stable_sort(by_round.begin(), by_round.end(), [&round](int a, int b) {
-    return round[static_cast<size_t>(a)] < round[static_cast<size_t>(b)];
-  });
-  const int keep = std::min(n, max_features);
-  std::vector<int> selected(static_cast<size_t>(keep));
-  for (int i = 0; i < keep; ++i) {
-    selected[static_cast<size_t>(i)] =
-        rank_order[static_cast<size_t>(by_round[static_cast<size_t>(i)])];
+  const int m = static_cast<int>(locations.size());
+  int keep = std::min(m, max_features);
+  if (by_level) {
+    // Whole levels: the level of the last location kept is kept entirely.
+    const auto level_of = [&](int l) {
+      return SiftLevel(kps[static_cast<size_t>(
+          rank_order[static_cast<size_t>(locations[static_cast<size_t>(l)].start)])]);
+    };
+    while (keep > 0 && keep < m && level_of(keep) == level_of(keep - 1)) ++keep;
+  }
+
+  // order: indices into `locations`, in selection order.
+  std::vector<int> order(static_cast<size_t>(m));
+  std::iota(order.begin(), order.end(), 0);
+  if (selection == FeatureSelection::kScaleSpread ||
+      selection == FeatureSelection::kResponseSpread) {
+    const double cells = std::max(1.0, std::floor(max_features / 4.0));
+    const double cell = std::sqrt(static_cast<double>(width) * height / cells);
+    const int nx = std::max(1, static_cast<int>(std::ceil(width / cell)));
+    const int ny = std::max(1, static_cast<int>(std::ceil(height / cell)));
+    std::vector<int> taken(static_cast<size_t>(nx) * static_cast<size_t>(ny), 0);
+    // round[l]: how many better locations share the cell of location l.
+    std::vector<int> round(static_cast<size_t>(m));
+    for (int l = 0; l < m; ++l) {
+      const cv::KeyPoint& kp = kps[static_cast<size_t>(
+          rank_order[static_cast<size_t>(locations[static_cast<size_t>(l)].start)])];
+      const int cx = std::clamp(static_cast<int>(std::floor(kp.pt.x / cell)), 0, nx - 1);
+      const int cy = std::clamp(static_cast<int>(std::floor(kp.pt.y / cell)), 0, ny - 1);
+      round[static_cast<size_t>(l)] = taken[static_cast<size_t>(cy) * nx + cx]++;
+    }
+    std::stable_sort(order.begin(), order.end(), [&round](int a, int b) {
+      return round[static_cast<size_t>(a)] < round[static_cast<size_t>(b)];
+    });
+  }
+  std::vector<int> selected;
+  selected.reserve(static_cast<size_t>(keep));
+  for (int k = 0; k < keep; ++k) {
+    const Location& loc = locations[static_cast<size_t>(order[static_cast<size_t>(k)])];
+    const int take = std::min(loc.count, max_orientations);
+    for (int j = 0; j < take; ++j) {
+      selected.push_back(rank_order[static_cast<size_t>(loc.start + j)]);
+    }
   }
   return selected;
 }
@@ -367,7 +424,13 @@ StatusOr<FeatureSet> ExtractFromGrey(const std::string& path,
 
   const std::vector<int> selected =
       SelectKeypoints(d.keypoints, detect.cols, detect.rows, options.max_features,
-                      options.selection);
+                      options.max_orientations,
+                      // ORB and AKAZE have no DoG levels: they keep the
+                      // scale-spread rule.
+                      options.selection == FeatureSelection::kScaleLevels &&
+                              IsBinaryDescriptor(options.type)
+                          ? FeatureSelection::kScaleSpread
+                          : options.selection);
   set.keypoints.resize(selected.size());
   set.descriptors.resize(static_cast<Eigen::Index>(selected.size()), bytes);
   const double scale_factor = std::sqrt(sx * sy);
@@ -407,7 +470,8 @@ struct NamedSelection {
 constexpr NamedSelection kSelectionNames[] = {
     {"scale_spread", FeatureSelection::kScaleSpread},
     {"scale", FeatureSelection::kScale},
-    {"response_spread", FeatureSelection::kResponseSpread}};
+    {"response_spread", FeatureSelection::kResponseSpread},
+    {"scale_levels", FeatureSelection::kScaleLevels}};
 }  // namespace
 
 const char* FeatureSelectionName(FeatureSelection s) {
@@ -466,6 +530,10 @@ Status FeatureOptions::Check() const {
   if (max_features < 1) {
     return InvalidArgument("max_features: expected at least 1, got " +
                            std::to_string(max_features));
+  }
+  if (max_orientations < 1) {
+    return InvalidArgument("max_orientations: expected at least 1, got " +
+                           std::to_string(max_orientations));
   }
   if (sift_octaves < 0) {
     return InvalidArgument("sift_octaves: expected 0 (all) or more, got " +
@@ -530,8 +598,8 @@ StatusOr<FeatureSet> ExtractFeatures(const std::string& image_path,
 //   * AKAZE: the nonlinear scale space (4 octaves x 4 sublevels of several
 //     float images) and keypoints: 170P (measured 153 MiB, about 100P, on
 //     blurred noise at 1536x1024).
-// - the result: max_features keypoints and descriptors, twice (OpenCV's and
-//   ours).
+// - the result: up to max_features x max_orientations keypoints and
+//   descriptors, twice (OpenCV's and ours).
 size_t EstimateExtractionMemory(uint32_t width, uint32_t height,
                                 const FeatureOptions& options) {
   const double n = static_cast<double>(width) * height;
@@ -558,6 +626,7 @@ size_t EstimateExtractionMemory(uint32_t width, uint32_t height,
   const double decode = 18 * n;
   const double detect = n + p + per_detection_pixel * p;
   const double result = 2.0 * std::max(0, options.max_features) *
+                        std::max(1, options.max_orientations) *
                         (sizeof(cv::KeyPoint) + sizeof(Keypoint) + 4.0 * 128);
   // Fixed overhead: OpenCV's per-thread buffers and small allocations.
   const double fixed = 16.0 * (1 << 20);

@@ -34,6 +34,7 @@ Status Run(pipeline::StageContext& ctx) {
   features::FeatureOptions options;
   PERCEPT_ASSIGN_OR_RETURN(options.type, features::FeatureTypeFromName(p["type"]));
   options.max_features = p["max_features"];
+  options.max_orientations = static_cast<int>(p["max_orientations"].get<int64_t>());
   options.max_image_size = p["max_image_size"];
   PERCEPT_ASSIGN_OR_RETURN(options.selection, features::FeatureSelectionFromName(p["selection"]));
   options.sift_octaves = static_cast<int>(p["sift_octaves"].get<int64_t>());
@@ -125,15 +126,25 @@ pipeline::StageDef FeaturesStage() {
   pipeline::StageDef def;
   def.type = "features";
   def.module = "features";
-  def.version = 3;  // 2: keypoint selection by scale; 3: sift_octaves
+  // 2: keypoint selection by scale; 3: sift_octaves; 4: max_features counts
+  // locations (max_orientations), selection "scale" without a grid
+  def.version = 4;
   def.summary = "Detects and describes keypoints in every image (SIFT, RootSIFT, ORB, AKAZE)";
   def.params = {
       ParamSpec::Enum("type", "sift", {"sift", "rootsift", "orb", "akaze"}).Doc("detector and descriptor"),
       ParamSpec::Int("max_features", 8192).Range(1, 1000000)
-          .Doc("keep at most this many per image (see selection)"),
-      ParamSpec::Enum("selection", "scale_spread", {"scale_spread", "scale", "response_spread"})
-          .Doc("which to keep: largest scale first over a grid (default; the most repeatable), "
-               "largest scale first (COLMAP's rule), or strongest response first over a grid"),
+          .Doc("keypoint locations to keep per image, largest scale first (the default selection "
+               "rounds up to whole scale levels, as COLMAP does); as in COLMAP, a SIFT location gives one "
+               "feature per dominant orientation, up to max_orientations"),
+      ParamSpec::Int("max_orientations", 2).Range(1, 8)
+          .Doc("SIFT: features per keypoint location at most, one per dominant orientation "
+               "(COLMAP's max_num_orientations)"),
+      ParamSpec::Enum("selection", "scale_levels",
+                      {"scale_levels", "scale", "scale_spread", "response_spread"})
+          .Doc("which to keep: SIFT: whole DoG levels, coarsest first, until more than max_features "
+               "locations (default; COLMAP's rule, so usually more than max_features; ORB and AKAZE: as "
+               "scale_spread); largest scale first; largest scale first over a grid; or strongest "
+               "response first over a grid"),
       ParamSpec::Int("sift_octaves", 0).Range(0, 30)
           .Doc("SIFT: keep the first N octaves from the upsampled one (COLMAP runs 4); 0 = all. "
                "Fewer: better localised keypoints, fewer matches"),

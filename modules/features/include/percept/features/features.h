@@ -23,27 +23,39 @@ bool IsBinaryDescriptor(FeatureType type);
 // Bytes per descriptor: 128 (SIFT, RootSIFT), 32 (ORB), 61 (AKAZE, 486 bits).
 size_t DescriptorBytes(FeatureType type);
 
-// Which max_features keypoints to keep when the detector finds more.
+// Which max_features keypoint locations to keep when the detector finds more.
+// Measured on the first 3 Sceaux Castle images (RootSIFT, max_features 8192,
+// verified inliers of pairs 1-2 / 1-3 / 2-3): kScaleSpread 1763 / 1084 /
+// 2501, kScale 2369 / 1451 / 3150, kScaleLevels 2574 / 1467 / 3239 (about
+// 11700 features per image), COLMAP 3.8 2693 / 1569 / 3540 (about 11200).
 enum class FeatureSelection : uint8_t {
-  // Largest scale first (as COLMAP keeps its coarsest octaves), taken
-  // round-robin over a grid of about max_features / 4 cells so that every
-  // part of the image keeps some. The default: large-scale keypoints are the
-  // most repeatable across viewpoints (Sceaux Castle: median verified
-  // inliers per pair 587 against 315 for kResponseSpread).
+  // Largest scale first, taken round-robin over a grid of about
+  // max_features / 4 cells so that every part of the image keeps some. Cells
+  // with few keypoints give up their small, poorly matched ones early.
   kScaleSpread = 0,
-  // Largest scale first, no spatial spread (COLMAP's rule).
+  // Largest scale first, no spatial spread.
   kScale = 1,
   // Strongest detector response first, with the grid spread.
   kResponseSpread = 2,
+  // The default. SIFT: COLMAP's rule, whole DoG levels from the coarsest
+  // until more than max_features locations are kept (so usually more than
+  // max_features); ORB, AKAZE: kScaleSpread.
+  kScaleLevels = 3,
 };
-const char* FeatureSelectionName(FeatureSelection s);  // "scale_spread", "scale", "response_spread"
+const char* FeatureSelectionName(FeatureSelection s);  // "scale_levels", "scale", "scale_spread", "response_spread"
 StatusOr<FeatureSelection> FeatureSelectionFromName(const std::string& name);
 
 struct FeatureOptions {
   FeatureType type = FeatureType::kSift;
-  int max_features = 8192;     // how many to keep (see selection)
+  // How many keypoint locations to keep (see selection). As in COLMAP, a
+  // location with several dominant orientations (SIFT) gives one feature per
+  // orientation, up to max_orientations, so a set can hold up to
+  // max_features * max_orientations features (about 1.17 x max_features on
+  // photographs).
+  int max_features = 8192;
+  int max_orientations = 2;    // per SIFT location (COLMAP's max_num_orientations)
   int max_image_size = 3200;   // longest side for detection; larger images are downscaled
-  FeatureSelection selection = FeatureSelection::kScaleSpread;
+  FeatureSelection selection = FeatureSelection::kScaleLevels;
   // SIFT/RootSIFT: keep only the first N octaves of the pyramid, counted from
   // the upsampled one (COLMAP runs 4); 0 keeps all. Fewer octaves drop the
   // coarse, poorly localised keypoints: on Herz-Jesu with K, 4 octaves gave
@@ -81,7 +93,7 @@ struct FeatureSet {
 // converts to 8-bit grey, downscales to max_image_size, detects and describes.
 // Errors name the file. A blank image gives an empty FeatureSet, not an error
 // (so does an image under 16 pixels on a side at detection size). At most
-// max_features keypoints are kept, by options.selection, in selection order. Deterministic, whatever the
+// max_features keypoint locations are kept, by options.selection, in selection order. Deterministic, whatever the
 // thread count. Uses OpenCV's global thread count (cv::setNumThreads) inside
 // one image.
 StatusOr<FeatureSet> ExtractFeatures(const std::string& image_path, const FeatureOptions& options);
