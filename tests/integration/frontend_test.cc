@@ -8,6 +8,8 @@
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "integration/run_util.h"
 #include "percept/core/pose.h"
@@ -100,6 +102,51 @@ TEST(FrontEnd, EmbeddedHalfResolutionAdjacentPairs) {
     // Half the resolution: pixel noise doubles in angle, so a wider margin.
     EXPECT_LT(c.rotation_error_deg, 0.5) << c.name1 << "-" << c.name2;
     EXPECT_GE(c.inliers, 300u) << c.name1 << "-" << c.name2;
+  }
+}
+
+// Issue 3's bad input: images of different sizes. Each image gets its own
+// camera (the focal prior scales with the image), and the pair verifies; a
+// single shared camera is refused, naming both images and their sizes.
+TEST(FrontEnd, ImagesOfDifferentSizes) {
+  const std::string images = std::string(PERCEPT_SOURCE_DIR) + "/datasets/herz-jesus-p8/images";
+  const std::string dir =
+      (fs::path(::testing::TempDir()) / "frontend_sizes").lexically_normal().string();
+  fs::remove_all(dir);
+  fs::create_directories(dir + "/imgs");
+  fs::copy_file(images + "/0000.jpg", dir + "/imgs/0000.jpg");
+  const cv::Mat second = cv::imread(images + "/0001.jpg");
+  ASSERT_FALSE(second.empty());
+  cv::Mat small;
+  cv::resize(second, small, cv::Size(1024, 683), 0, 0, cv::INTER_AREA);
+  ASSERT_TRUE(cv::imwrite(dir + "/imgs/0001.png", small));
+  for (const bool single : {false, true}) {
+    SCOPED_TRACE(single ? "single camera" : "a camera per image");
+    const std::string config = dir + (single ? "/single.yaml" : "/each.yaml");
+    std::ofstream(config) << "version: 1\nstages:\n"
+                          << "  - import_images: {path: " << dir << "/imgs, camera: {single: "
+                          << (single ? "true" : "false") << "}}\n"
+                          << "  - features: {}\n  - matching: {}\n  - verification: {}\n";
+    const std::string ws = dir + (single ? "/ws_single" : "/ws_each");
+    auto r = RunPercept({"run", config, "--workspace", ws});
+    if (single) {
+      EXPECT_EQ(r.exit_code, 1) << r.err;
+      EXPECT_NE(r.err.find("0001.png is 1024x683 while " + dir + "/imgs/0000.jpg is 1536x1024"),
+                std::string::npos)
+          << r.err;
+      EXPECT_FALSE(fs::exists(ws + "/features")) << "nothing after the failed stage";
+      continue;
+    }
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    std::ifstream in(ws + "/report.json");
+    const json report = json::parse(in);
+    const json* verification = nullptr;
+    for (const auto& st : report["stages"]) {
+      if (st["id"] == "verification") verification = &st;
+    }
+    ASSERT_NE(verification, nullptr);
+    EXPECT_EQ((*verification)["metrics"]["pairs_verified"], 1);
+    EXPECT_GE((*verification)["metrics"]["inliers_median"].get<double>(), 300.0);
   }
 }
 
