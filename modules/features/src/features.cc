@@ -599,7 +599,10 @@ StatusOr<FeatureSet> ExtractFeatures(const std::string& image_path,
 //     float images) and keypoints: 170P (measured 153 MiB, about 100P, on
 //     blurred noise at 1536x1024).
 // - the result: up to max_features x max_orientations keypoints and
-//   descriptors, twice (OpenCV's and ours).
+//   descriptors, twice (OpenCV's and ours); twice that again for
+//   kScaleLevels, whose whole-level rounding kept 1.0-1.6 x max_features
+//   locations on Herz-Jesu and Sceaux Castle at 8192 (measured, not a bound:
+//   a level can be larger on other images).
 size_t EstimateExtractionMemory(uint32_t width, uint32_t height,
                                 const FeatureOptions& options) {
   const double n = static_cast<double>(width) * height;
@@ -625,7 +628,9 @@ size_t EstimateExtractionMemory(uint32_t width, uint32_t height,
   }
   const double decode = 18 * n;
   const double detect = n + p + per_detection_pixel * p;
-  const double result = 2.0 * std::max(0, options.max_features) *
+  const double level_rounding =
+      options.selection == FeatureSelection::kScaleLevels ? 2.0 : 1.0;
+  const double result = 2.0 * level_rounding * std::max(0, options.max_features) *
                         std::max(1, options.max_orientations) *
                         (sizeof(cv::KeyPoint) + sizeof(Keypoint) + 4.0 * 128);
   // Fixed overhead: OpenCV's per-thread buffers and small allocations.
