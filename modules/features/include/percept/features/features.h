@@ -47,11 +47,11 @@ StatusOr<FeatureSelection> FeatureSelectionFromName(const std::string& name);
 
 struct FeatureOptions {
   FeatureType type = FeatureType::kSift;
-  // How many keypoint locations to keep (see selection). As in COLMAP, a
-  // location with several dominant orientations (SIFT) gives one feature per
-  // orientation, up to max_orientations, so a set can hold up to
-  // max_features * max_orientations features (about 1.17 x max_features on
-  // photographs).
+  // How many keypoint locations to keep (see selection; the default,
+  // kScaleLevels, rounds up to whole DoG levels). As in COLMAP, a location
+  // with several dominant orientations (SIFT) gives one feature per
+  // orientation, up to max_orientations: about 1.17 features per location on
+  // photographs.
   int max_features = 8192;
   int max_orientations = 2;    // per SIFT location (COLMAP's max_num_orientations)
   int max_image_size = 3200;   // longest side for detection; larger images are downscaled
