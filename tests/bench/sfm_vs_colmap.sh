@@ -8,7 +8,8 @@
 # length and, where there is ground truth, the median camera centre / rotation errors. COLMAP's
 # model is imported and evaluated by percept itself (import_model + evaluate), so both models
 # are measured by the same code. Then bundle adjustment alone: COLMAP's bundle_adjuster against
-# percept's bundle_adjustment stage on COLMAP's Herz-Jesu model (unperturbed), and
+# percept's bundle_adjustment stage on COLMAP's Herz-Jesu model, as it is (converged) and
+# perturbed (seeded noise on points, centres and rotations), and
 # `percept ba` on the BAL Ladybug problem-49-7776.
 # Usage: tests/bench/sfm_vs_colmap.sh [DATASET...]   (DATASET: herz-jesus-p8, sceaux-castle; default
 # both; needs colmap, time, bc, python3; THREADS=2 by default; KEEP=1 keeps the temporary folder)
@@ -152,39 +153,43 @@ if [ -z "$ba_model" ]; then
   ba_model="$SHARED/colmap-models/herz-jesus-p8/bin"
   echo "(COLMAP's Herz-Jesu model from part 1 is not there: using $ba_model)"
 fi
-if [ -d "$ba_model" ]; then
+
+# ba_compare MODEL TAG: COLMAP's bundle_adjuster and percept's bundle_adjustment stage on MODEL,
+# intrinsics fixed; prints time, iterations and the initial and final costs of both.
+ba_compare() {
+  local model="$1" tag="$2"
   # COLMAP: the Ceres summary prints costs as sqrt(cost / residuals) [px], cost = 0.5 sum r^2.
-  mkdir -p "$TMP/ba-colmap"
-  /usr/bin/time -v colmap bundle_adjuster --input_path "$ba_model" --output_path "$TMP/ba-colmap" \
+  mkdir -p "$TMP/ba-colmap-$tag"
+  /usr/bin/time -v colmap bundle_adjuster --input_path "$model" --output_path "$TMP/ba-colmap-$tag" \
     --BundleAdjustment.refine_focal_length 0 --BundleAdjustment.refine_principal_point 0 \
-    --BundleAdjustment.refine_extra_params 0 > "$TMP/ba-colmap.log" 2> "$TMP/ba-c.time" \
-    || { echo "colmap bundle_adjuster failed:"; tail -n 5 "$TMP/ba-colmap.log"; exit 1; }
+    --BundleAdjustment.refine_extra_params 0 > "$TMP/ba-colmap-$tag.log" 2> "$TMP/ba-c.time" \
+    || { echo "colmap bundle_adjuster failed:"; tail -n 5 "$TMP/ba-colmap-$tag.log"; return 1; }
   bc_time=$(elapsed "$TMP/ba-c.time"); bc_mem=$(peak_mb "$TMP/ba-c.time")
   read -r bc_res bc_it bc_solve bc_c0 bc_c1 < <(awk -F: '
     /Residuals :/ {res=$2+0} /Iterations :/ {it=$2+0} /Time :/ {t=$2+0}
     /Initial cost :/ {c0=$2+0} /Final cost :/ {c1=$2+0}
-    END {print res, it, t, c0, c1}' "$TMP/ba-colmap.log")
-  bc_term=$(sed -n 's/^ *Termination : *//p' "$TMP/ba-colmap.log" | tail -1)
+    END {print res, it, t, c0, c1}' "$TMP/ba-colmap-$tag.log")
+  bc_term=$(sed -n 's/^ *Termination : *//p' "$TMP/ba-colmap-$tag.log" | tail -1)
   # Ceres' iteration table (cost = 0.5 sum r^2): first row initial, last row final cost.
   read -r bc_cost0 bc_cost1 < <(awk '/^ *iter +cost/ {t=1; n=0; next}
     t && $1 ~ /^[0-9]+$/ && NF >= 9 {if (n++ == 0) c0=$2; c1=$2; next} t && n {t=0}
-    END {print (c0 == "") ? "-" : c0, (c1 == "") ? "-" : c1}' "$TMP/ba-colmap.log")
+    END {print (c0 == "") ? "-" : c0, (c1 == "") ? "-" : c1}' "$TMP/ba-colmap-$tag.log")
   if [ "$bc_cost0" = "-" ]; then
     bc_cost0=$(echo "$bc_c0 * $bc_c0 * $bc_res" | bc -l); bc_cost1=$(echo "$bc_c1 * $bc_c1 * $bc_res" | bc -l)
   fi
   bc_cost0=$(printf '%.10f' "$bc_cost0"); bc_cost1=$(printf '%.10f' "$bc_cost1")
 
-  cat > "$TMP/ba.yaml" <<EOF
+  cat > "$TMP/ba-$tag.yaml" <<EOF
 version: 1
 stages:
-  - import_model: {path: "$ba_model"}
+  - import_model: {path: "$model"}
   - bundle_adjustment: {refine_focal_length: false, refine_principal_point: false, refine_extra_params: false}
 EOF
-  /usr/bin/time -v "$PERCEPT" --log-level warn run "$TMP/ba.yaml" --workspace "$TMP/ba-ws" \
+  /usr/bin/time -v "$PERCEPT" --log-level warn run "$TMP/ba-$tag.yaml" --workspace "$TMP/ba-ws-$tag" \
     --threads "$THREADS" --force > /dev/null 2> "$TMP/ba-p.time" \
-    || { echo "percept bundle_adjustment failed:"; grep -v '^\s' "$TMP/ba-p.time" | tail -n 5; exit 1; }
-  bp_time=$(elapsed "$TMP/ba-p.time"); bp_mem=$(percept_peak_mb "$TMP/ba-ws/report.json" "$(peak_mb "$TMP/ba-p.time")")
-  IFS=$'\t' read -r bp_stage bp_solve bp_it bp_c0 bp_c1 bp_rms0 bp_rms1 bp_obs bp_term < <(python3 - "$TMP/ba-ws/report.json" <<'PY'
+    || { echo "percept bundle_adjustment failed:"; grep -v '^\s' "$TMP/ba-p.time" | tail -n 5; return 1; }
+  bp_time=$(elapsed "$TMP/ba-p.time"); bp_mem=$(percept_peak_mb "$TMP/ba-ws-$tag/report.json" "$(peak_mb "$TMP/ba-p.time")")
+  IFS=$'\t' read -r bp_stage bp_solve bp_it bp_c0 bp_c1 bp_rms0 bp_rms1 bp_obs bp_term < <(python3 - "$TMP/ba-ws-$tag/report.json" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
 s = [s for s in r["stages"] if s["id"] == "bundle_adjustment"][0]
@@ -196,14 +201,81 @@ PY
   # The same measures for both: Ceres cost (0.5 sum r^2) and COLMAP's sqrt(cost / residuals).
   bp_c0=$(printf '%.10f' "$bp_c0"); bp_c1=$(printf '%.10f' "$bp_c1")
   bp_px0=$(echo "sqrt($bp_c0 / (2 * $bp_obs))" | bc -l); bp_px1=$(echo "sqrt($bp_c1 / (2 * $bp_obs))" | bc -l)
-  echo "model: $ba_model"
+  echo "model ($tag): $model"
   printf 'colmap bundle_adjuster: %.2f s (solver %.2f s), peak %s MB, %s iterations, cost %.8g -> %.8g (printed sqrt(cost/residuals) %.6f -> %.6f px, %s residuals); %s\n' \
     "$bc_time" "$bc_solve" "$bc_mem" "$bc_it" "$bc_cost0" "$bc_cost1" "$bc_c0" "$bc_c1" "$bc_res" "$bc_term"
   printf 'percept bundle_adjustment: %.2f s (stage %.2f s, solver %.2f s), peak %s MB, %s iterations, cost %.8g -> %.8g (sqrt(cost/residuals) %.6f -> %.6f px, rms %.4f -> %.4f px, %s residuals); %s\n' \
     "$bp_time" "$bp_stage" "$bp_solve" "$bp_mem" "$bp_it" "$bp_c0" "$bp_c1" "$bp_px0" "$bp_px1" \
     "$bp_rms0" "$bp_rms1" "$((2 * bp_obs))" "$bp_term"
-  printf 'bundle adjustment: time ratio percept/colmap %.2f (whole process), %.2f (solver); final cost ratio %.6f\n' \
-    "$(ratio "$bp_time" "$bc_time")" "$(ratio "$bp_solve" "$bc_solve")" "$(ratio "$bp_c1" "$bc_cost1")"
+  printf 'bundle adjustment (%s): time ratio percept/colmap %.2f (whole process), %.2f (solver); final cost ratio %.6f\n' \
+    "$tag" "$(ratio "$bp_time" "$bc_time")" "$(ratio "$bp_solve" "$bc_solve")" "$(ratio "$bp_c1" "$bc_cost1")"
+}
+
+# perturb_model IN OUT: COLMAP's model as text, with seeded Gaussian noise on every point
+# (sigma 0.2% of the points' median distance to their centroid), every camera centre (the same)
+# and every rotation (0.1 deg about a random axis), so that bundle adjustment has work to do.
+perturb_model() {
+  mkdir -p "$2"
+  colmap model_converter --input_path "$1" --output_path "$2" --output_type TXT > /dev/null
+  python3 - "$2" <<'PY'
+import math, os, random, sys
+d = sys.argv[1]
+rng = random.Random(7)
+pts = []
+with open(os.path.join(d, "points3D.txt")) as f:
+    lines = f.read().splitlines()
+for ln in lines:
+    if ln and not ln.startswith("#"):
+        v = ln.split()
+        pts.append([float(x) for x in v[1:4]])
+c = [sum(p[i] for p in pts) / len(pts) for i in range(3)]
+dist = sorted(math.dist(p, c) for p in pts)
+sigma = 0.002 * dist[len(dist) // 2]
+out = []
+for ln in lines:
+    if ln and not ln.startswith("#"):
+        v = ln.split()
+        for i in (1, 2, 3):
+            v[i] = repr(float(v[i]) + rng.gauss(0, sigma))
+        ln = " ".join(v)
+    out.append(ln)
+open(os.path.join(d, "points3D.txt"), "w").write("\n".join(out) + "\n")
+
+def qmul(a, b):
+    w1, x1, y1, z1 = a; w2, x2, y2, z2 = b
+    return (w1*w2 - x1*x2 - y1*y2 - z1*z2, w1*x2 + x1*w2 + y1*z2 - z1*y2,
+            w1*y2 - x1*z2 + y1*w2 + z1*x2, w1*z2 + x1*y2 - y1*x2 + z1*w2)
+def rotate(q, p):
+    w, x, y, z = qmul(qmul(q, (0.0, *p)), (q[0], -q[1], -q[2], -q[3]))
+    return (x, y, z)
+with open(os.path.join(d, "images.txt")) as f:
+    lines = f.read().splitlines()
+out, k = [], 0
+for ln in lines:
+    if ln.startswith("#"):
+        out.append(ln); continue
+    if k % 2 == 0:  # IMAGE_ID QW QX QY QZ TX TY TZ CAMERA_ID NAME
+        v = ln.split()
+        q = tuple(float(x) for x in v[1:5]); t = tuple(float(x) for x in v[5:8])
+        qi = (q[0], -q[1], -q[2], -q[3])
+        centre = tuple(-x for x in rotate(qi, t))
+        centre = tuple(x + rng.gauss(0, sigma) for x in centre)
+        axis = [rng.gauss(0, 1) for _ in range(3)]; n = math.sqrt(sum(a * a for a in axis))
+        half = math.radians(0.1) / 2
+        dq = (math.cos(half), *(math.sin(half) * a / n for a in axis))
+        q = qmul(dq, q)
+        t = tuple(-x for x in rotate(q, centre))
+        v[1:8] = [repr(x) for x in (*q, *t)]
+        ln = " ".join(v)
+    out.append(ln); k += 1
+open(os.path.join(d, "images.txt"), "w").write("\n".join(out) + "\n")
+PY
+}
+
+if [ -d "$ba_model" ]; then
+  ba_compare "$ba_model" converged
+  perturb_model "$ba_model" "$TMP/perturbed"
+  ba_compare "$TMP/perturbed" perturbed
 else
   echo "no Herz-Jesu model at $ba_model: COLMAP/percept bundle adjustment skipped"
 fi
