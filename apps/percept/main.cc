@@ -340,13 +340,15 @@ int main(int argc, char** argv) {
 
   percept::app::SegmentArgs segment_args;
   auto* segment = app.add_subcommand(
-      "segment", "segment a cloud: table top (plane + objects), RANSAC planes or clusters");
+      "segment",
+      "segment a cloud: table top (plane + objects), RANSAC planes, clusters, smooth regions or "
+      "airborne ground");
   segment->add_option("--cloud", segment_args.cloud, "the cloud file")->required();
   segment->add_option("--out", segment_args.out,
                       "folder for labelled.ply, segment_NNN.ply and segments.json")
       ->required();
   segment->add_option("--method", segment_args.method, "segmentation method")
-      ->check(CLI::IsMember({"table_top", "planes", "euclidean", "ground"}));
+      ->check(CLI::IsMember({"table_top", "planes", "euclidean", "region_growing", "ground"}));
   segment->add_option("--plane-distance", segment_args.plane_distance,
                       "RANSAC plane inlier distance in metres")
       ->check(CLI::PositiveNumber);

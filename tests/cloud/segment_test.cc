@@ -1,8 +1,11 @@
 #include "percept/cloud/segment.h"
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <random>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -165,6 +168,96 @@ TEST(SegmentTest, ExtractPlanesPeelsTheLargestFirst) {
   EXPECT_EQ((*planes)[0].inliers.size(), 4000u);
   EXPECT_EQ((*planes)[1].inliers.size(), 2000u);
   EXPECT_GT(std::abs((*planes)[1].plane.normal.x()), 0.9999);
+}
+
+// A floor, a wall standing on its edge and a box on the floor, all touching:
+// one Euclidean cluster, but smooth surfaces that region growing must split
+// at their edges: floor, wall, the box's top and its four sides.
+TEST(SegmentTest, RegionGrowingSplitsTouchingSurfacesAtTheirEdges) {
+  std::mt19937_64 rng(11);
+  std::normal_distribution<double> noise(0, 0.0005);
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<int> truth;  // 0 floor, 1 wall, 2 box top, 3..6 box sides
+  const double step = 0.01;
+  auto add = [&](double x, double y, double z, int label) {
+    pts.emplace_back(x + noise(rng), y + noise(rng), z + noise(rng));
+    truth.push_back(label);
+  };
+  const double lo = 0.4, hi = 0.7, h = 0.2;  // the box [lo, hi]^2 x [0, h]
+  for (double x = step; x < 1; x += step) {
+    for (double y = 0; y < 1; y += step) {
+      if (x > lo - 1e-9 && x < hi + 1e-9 && y > lo - 1e-9 && y < hi + 1e-9) continue;
+      add(x, y, 0, 0);
+    }
+  }
+  for (double y = 0; y < 1; y += step) {
+    for (double z = step; z < 0.5; z += step) add(0, y, z, 1);
+  }
+  for (double x = lo; x <= hi + 1e-9; x += step) {
+    for (double y = lo; y <= hi + 1e-9; y += step) add(x, y, h, 2);
+  }
+  for (double a = lo + step; a < hi - 1e-9; a += step) {
+    for (double z = step; z < h - 1e-9; z += step) {
+      add(lo, a, z, 3);
+      add(hi, a, z, 4);
+      add(a, lo, z, 5);
+      add(a, hi, z, 6);
+    }
+  }
+  PointSet p;
+  p.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
+  for (size_t i = 0; i < pts.size(); ++i) p.positions.col(static_cast<Eigen::Index>(i)) = pts[i];
+
+  ClusterOptions co;
+  co.min_size = 100;
+  auto clusters = EuclideanClusters(p, co);
+  ASSERT_TRUE(clusters.ok());
+  EXPECT_EQ(clusters->size(), 1u) << "the surfaces touch";
+
+  RegionGrowingOptions ro;
+  ro.min_size = 100;
+  auto regions = RegionGrowing(p, ro);
+  ASSERT_TRUE(regions.ok()) << regions.status().ToString();
+  std::map<int, size_t> truth_size;
+  for (int t : truth) ++truth_size[t];
+  ASSERT_EQ(truth_size.size(), 7u);
+  // For each surface, the region overlapping it most: nothing leaks across an
+  // edge (purity), and the surface is mostly found (coverage; points within
+  // about one neighbourhood, 2-3 cm, of an edge have tilted normals and high
+  // variation, and stay unassigned or form small dropped regions).
+  for (const auto& [label, size] : truth_size) {
+    size_t best_inter = 0, best_size = 1;
+    for (const auto& r : *regions) {
+      size_t inter = 0;
+      for (int i : r) inter += truth[static_cast<size_t>(i)] == label;
+      if (inter > best_inter) {
+        best_inter = inter;
+        best_size = r.size();
+      }
+    }
+    const double purity = static_cast<double>(best_inter) / static_cast<double>(best_size);
+    const double coverage = static_cast<double>(best_inter) / static_cast<double>(size);
+    std::printf("surface %d (%zu points): purity %.3f, coverage %.3f\n", label, size, purity, coverage);
+    EXPECT_GT(purity, 0.99) << "surface " << label;
+    EXPECT_GT(coverage, 0.6) << "surface " << label;
+  }
+  EXPECT_GE(regions->size(), 7u);
+
+  // The cloud's own normals are used when it has them: given all +z, the wall
+  // and the box sides agree with the floor, so fewer regions remain.
+  PointSet flat = p;
+  flat.normals = Eigen::Matrix3Xf::Zero(3, p.positions.cols());
+  flat.normals.row(2).setOnes();
+  auto one = RegionGrowing(flat, ro);
+  ASSERT_TRUE(one.ok());
+  EXPECT_LT(one->size(), regions->size()) << "the cloud's own normals are used";
+
+  RegionGrowingOptions bad = ro;
+  bad.max_angle_deg = 0;
+  EXPECT_EQ(RegionGrowing(p, bad).status().code(), StatusCode::kInvalidArgument);
+  bad = ro;
+  bad.k = 2;
+  EXPECT_EQ(RegionGrowing(p, bad).status().code(), StatusCode::kInvalidArgument);
 }
 
 }  // namespace

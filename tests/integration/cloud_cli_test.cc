@@ -225,6 +225,51 @@ TEST(SegmentCli, TableTopFindsTheBoxesOnATable) {
   EXPECT_EQ(RunPercept({"segment", "--cloud", dir + "/none.ply", "--out", dir + "/o2"}).exit_code, 2);
 }
 
+// Region growing through the CLI: a table with two boxes on it, touching,
+// comes apart at the edges into the table, the box tops and their sides.
+TEST(SegmentCli, RegionGrowingSplitsTheTableFromTheBoxTops) {
+  const std::string dir = FreshDir("segment_regions");
+  std::mt19937_64 rng(12);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i < 15000; ++i) pts.emplace_back(u(rng) - 0.5, u(rng) - 0.5, 0);
+  for (const auto& [cx, h] : {std::pair<double, double>{-0.2, 0.1}, {0.25, 0.15}}) {
+    for (int i = 0; i < 2000; ++i) {
+      pts.emplace_back(cx + 0.1 * u(rng) - 0.05, 0.1 * u(rng) - 0.05, h);
+      pts.emplace_back(cx + 0.05, 0.1 * u(rng) - 0.05, u(rng) * h);
+    }
+  }
+  PointSet cloud;
+  cloud.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
+  for (size_t i = 0; i < pts.size(); ++i) cloud.positions.col(static_cast<Eigen::Index>(i)) = pts[i];
+  WritePly(dir + "/scene.ply", cloud);
+  const auto r = RunPercept({"segment", "--cloud", dir + "/scene.ply", "--out", dir + "/out",
+                             "--method", "region_growing"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream in(dir + "/out/segments.json");
+  ASSERT_TRUE(in) << "no segments.json";
+  const nlohmann::json doc = nlohmann::json::parse(in);
+  EXPECT_EQ(doc["method"], "region_growing");
+  ASSERT_GE(doc["segments"].size(), 3u) << doc.dump(1);
+  // The table comes first, flat at z = 0, without the boxes (its 15000
+  // points, less those within a neighbourhood of the boxes' feet).
+  const auto& table = doc["segments"][0];
+  EXPECT_LT(std::abs(table["centroid"][2].get<double>()), 1e-3);
+  EXPECT_LE(table["points"].get<int>(), 15000);
+  EXPECT_GE(table["points"].get<int>(), 13000);
+  // Each box top is a segment of its own, at its height.
+  for (double h : {0.1, 0.15}) {
+    bool found = false;
+    for (const auto& seg : doc["segments"]) {
+      if (std::abs(seg["centroid"][2].get<double>() - h) < 1e-3 &&
+          seg["bbox_max"][2].get<double>() - seg["bbox_min"][2].get<double>() < 1e-3) {
+        found = true;
+      }
+    }
+    EXPECT_TRUE(found) << "no flat segment at z = " << h << ": " << doc.dump(1);
+  }
+}
+
 TEST(CompareCli, FindsABumpAfterAlignment) {
   const std::string dir = FreshDir("compare");
   std::mt19937_64 rng(11);

@@ -10,6 +10,7 @@
 #include <Eigen/Geometry>
 
 #include "percept/cloud/kdtree.h"
+#include "percept/cloud/normals.h"
 #include "percept/geometry/ransac.h"
 
 namespace percept::cloud {
@@ -338,6 +339,85 @@ StatusOr<std::vector<std::vector<int>>> EuclideanClusters(const PointSet& points
   std::stable_sort(clusters.begin(), clusters.end(),
                    [](const std::vector<int>& a, const std::vector<int>& b) { return a.size() > b.size(); });
   return clusters;
+}
+
+Status RegionGrowingOptions::Check() const {
+  if (k < 3) return InvalidArgument("region growing k: expected at least 3 neighbours, got " + std::to_string(k));
+  if (!(max_angle_deg > 0 && max_angle_deg < 90)) {
+    return InvalidArgument("region growing max_angle_deg: expected a number in (0, 90), got " +
+                           Num(max_angle_deg));
+  }
+  if (!(max_curvature > 0) || !std::isfinite(max_curvature)) {
+    return InvalidArgument("region growing max_curvature: expected a finite number > 0, got " +
+                           Num(max_curvature));
+  }
+  if (max_size != 0 && max_size < min_size) {
+    return InvalidArgument("region growing max_size (" + std::to_string(max_size) +
+                           ") is below min_size (" + std::to_string(min_size) + ")");
+  }
+  return Status::Ok();
+}
+
+StatusOr<std::vector<std::vector<int>>> RegionGrowing(const PointSet& points,
+                                                      const RegionGrowingOptions& options,
+                                                      const std::vector<int>& candidates) {
+  PERCEPT_RETURN_IF_ERROR(options.Check());
+  // Normals (the cloud's, or estimated) and the surface variation, from the
+  // same k neighbours.
+  PointSet estimated;
+  estimated.positions = points.positions;
+  estimated.origin = points.origin;
+  NormalOptions no;
+  no.k = options.k;
+  no.threads = options.threads;
+  Eigen::VectorXf variation;
+  PERCEPT_RETURN_IF_ERROR(EstimateNormals(&estimated, no, &variation));
+  const Eigen::Matrix3Xf& normals = points.HasNormals() ? points.normals : estimated.normals;
+
+  std::vector<int> idx;
+  for (int i : FiniteIndices(points, candidates)) {
+    if (normals.col(i).allFinite() && std::isfinite(variation(i))) idx.push_back(i);
+  }
+  Eigen::Matrix3Xd sub(3, static_cast<Eigen::Index>(idx.size()));
+  for (size_t j = 0; j < idx.size(); ++j) sub.col(static_cast<Eigen::Index>(j)) = points.positions.col(idx[j]);
+  const KdTree tree(sub);
+  std::vector<int> seeds(idx.size());
+  std::iota(seeds.begin(), seeds.end(), 0);
+  std::stable_sort(seeds.begin(), seeds.end(),
+                   [&](int a, int b) { return variation(idx[static_cast<size_t>(a)]) < variation(idx[static_cast<size_t>(b)]); });
+  const double cos_max = std::cos(options.max_angle_deg * M_PI / 180.0);
+  std::vector<char> assigned(idx.size(), 0);
+  std::vector<std::vector<int>> regions;
+  std::vector<int> region, queue, nn;
+  std::vector<double> d2;
+  for (int seed : seeds) {
+    if (assigned[static_cast<size_t>(seed)]) continue;
+    assigned[static_cast<size_t>(seed)] = 1;
+    region.assign(1, seed);
+    queue.assign(1, seed);
+    for (size_t q = 0; q < queue.size(); ++q) {
+      const int cur = queue[q];
+      const Eigen::Vector3f n = normals.col(idx[static_cast<size_t>(cur)]);
+      tree.Knn(sub.col(cur), options.k, &nn, &d2);
+      for (int j : nn) {
+        if (assigned[static_cast<size_t>(j)]) continue;
+        const int pj = idx[static_cast<size_t>(j)];
+        if (std::abs(n.dot(normals.col(pj))) < cos_max) continue;
+        assigned[static_cast<size_t>(j)] = 1;
+        region.push_back(j);
+        if (variation(pj) < options.max_curvature) queue.push_back(j);
+      }
+    }
+    if (region.size() < options.min_size) continue;
+    if (options.max_size != 0 && region.size() > options.max_size) continue;
+    std::vector<int> out(region.size());
+    for (size_t j = 0; j < region.size(); ++j) out[j] = idx[static_cast<size_t>(region[j])];
+    std::sort(out.begin(), out.end());
+    regions.push_back(std::move(out));
+  }
+  std::stable_sort(regions.begin(), regions.end(),
+                   [](const std::vector<int>& a, const std::vector<int>& b) { return a.size() > b.size(); });
+  return regions;
 }
 
 Status TableTopOptions::Check() const {

@@ -115,6 +115,15 @@ Status Run(pipeline::StageContext& ctx) {
                    "input's labels",
                    100 * e.type1, 100 * e.type2, 100 * e.total);
     }
+  } else if (method == "region_growing") {
+    cloud::RegionGrowingOptions r;
+    r.k = static_cast<int>(p["region_k"]);
+    r.max_angle_deg = p["region_max_angle_deg"];
+    r.max_curvature = p["region_max_curvature"];
+    r.min_size = clusters.min_size;
+    r.max_size = clusters.max_size;
+    r.threads = ctx.threads();
+    PERCEPT_ASSIGN_OR_RETURN(segments, cloud::RegionGrowing(points, r));
   } else {
     PERCEPT_ASSIGN_OR_RETURN(segments, cloud::EuclideanClusters(points, clusters));
   }
@@ -168,12 +177,16 @@ pipeline::StageDef SegmentStage() {
   def.type = "segment";
   def.module = "cloud";
   def.version = 1;
-  def.summary = "Segments a cloud: table top (plane + objects), RANSAC planes, Euclidean clusters";
+  def.summary =
+      "Segments a cloud: table top (plane + objects), RANSAC planes, Euclidean clusters, region "
+      "growing on normals and curvature, airborne ground";
   def.params = {
-      ParamSpec::Enum("method", "table_top", {"table_top", "planes", "euclidean", "ground"})
+      ParamSpec::Enum("method", "table_top",
+                      {"table_top", "planes", "euclidean", "region_growing", "ground"})
           .Doc("table_top: dominant plane then clusters above it; planes: iterative RANSAC "
-               "planes; euclidean: clusters of the whole cloud; ground: bare earth of airborne "
-               "LiDAR (label 1) and objects (label 2)"),
+               "planes; euclidean: clusters of the whole cloud; region_growing: smooth surfaces "
+               "split at edges (normals and curvature); ground: bare earth of airborne LiDAR "
+               "(label 1) and objects (label 2)"),
       ParamSpec::Double("plane_distance", 0.01).Range(1e-9, 1e6).Doc(
           "RANSAC plane inlier distance in metres"),
       ParamSpec::Int("plane_iterations", 1000).Range(1, 1e7).Doc("RANSAC trials per plane"),
@@ -181,9 +194,16 @@ pipeline::StageDef SegmentStage() {
       ParamSpec::Double("cluster_tolerance", 0.02).Range(1e-9, 1e6).Doc(
           "points closer than this (metres) join one cluster"),
       ParamSpec::Int("min_cluster_size", 100).Range(1, 1e9).Doc(
-          "smaller clusters (and planes) are dropped"),
+          "smaller clusters (and planes, regions) are dropped"),
       ParamSpec::Int("max_cluster_size", 0).Range(0, 1e9).Doc(
           "larger clusters are dropped; 0: no limit"),
+      ParamSpec::Int("region_k", 30).Range(3, 1000).Doc(
+          "region_growing: neighbours per point for normals, curvature and growth"),
+      ParamSpec::Double("region_max_angle_deg", 3.0).Range(1e-3, 89.9).Doc(
+          "region_growing: a neighbour joins when its normal is within this angle"),
+      ParamSpec::Double("region_max_curvature", 0.05).Range(1e-9, 1.0).Doc(
+          "region_growing: joined points grow the region only below this surface variation "
+          "(lambda0 / sum of eigenvalues; 1/3 is the largest)"),
       ParamSpec::Double("min_height", 0.01).Range(0, 1e6).Doc(
           "table_top: object points lie at least this high above the table (metres)"),
       ParamSpec::Double("max_height", 1.0).Range(0, 1e6).Doc(

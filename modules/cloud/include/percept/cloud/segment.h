@@ -1,5 +1,6 @@
 // Segmentation: RANSAC planes (ours, in the geometry module's RANSAC engine),
-// Euclidean clusters, and the "TableTop" recipe (dominant plane, then
+// Euclidean clusters, region growing on normals and curvature, and the
+// "TableTop" recipe (dominant plane, then
 // Euclidean clusters of what lies above it, inside the table's outline; the
 // table is the plane's inliers without the small pieces, under 2% of the
 // largest, that lie apart from it).
@@ -69,6 +70,34 @@ struct ClusterOptions {
 StatusOr<std::vector<std::vector<int>>> EuclideanClusters(const PointSet& points,
                                                           const ClusterOptions& options,
                                                           const std::vector<int>& candidates = {});
+
+struct RegionGrowingOptions {
+  // Neighbours per point, for the surface variation and the growth (>= 3).
+  int k = 30;
+  // A neighbour joins the region when its normal is within this angle of the
+  // current point's (normals taken as unoriented).
+  double max_angle_deg = 3.0;
+  // A joined point grows the region further only when its surface variation
+  // (lambda0 / (l0 + l1 + l2) of its neighbourhood, PCL's "curvature") is
+  // below this; points of higher variation (edges, corners) end a region.
+  double max_curvature = 0.05;
+  size_t min_size = 100;  // smaller regions are dropped
+  size_t max_size = 0;    // larger ones too (0: no limit)
+  int threads = 0;        // for the normals and curvature; 0 = all cores
+  Status Check() const;
+};
+
+// Region growing on normals and curvature (Rabbani et al. 2006, the rule of
+// PCL's RegionGrowing): seeds in order of increasing surface variation; each
+// region takes the unassigned k nearest neighbours of its points whose normal
+// is within max_angle_deg of that point's, and grows on from those below
+// max_curvature. Uses the cloud's normals when it has them (else estimates
+// them from the same k neighbours); points without a finite normal stay
+// unassigned. Regions among `candidates` (all finite points when empty),
+// largest first, each sorted by index.
+StatusOr<std::vector<std::vector<int>>> RegionGrowing(const PointSet& points,
+                                                      const RegionGrowingOptions& options,
+                                                      const std::vector<int>& candidates = {});
 
 struct TableTopOptions {
   PlaneRansacOptions plane;  // the table
