@@ -8,6 +8,7 @@
 #pragma once
 
 #include <string>
+#include <vector>
 
 #include "percept/pipeline/runner.h"
 
@@ -42,6 +43,8 @@ struct SegmentArgs {
   double plane_distance = 0.01;
   double cluster_tolerance = 0.02;
   int min_cluster_size = 100;
+  std::vector<double> seed;  // min_cut: a point on the object (x, y, z)
+  double radius = 0.1;       // min_cut: a little above the object's horizontal radius
   std::string units = "m";
   std::string workspace;
 };

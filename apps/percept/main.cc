@@ -348,7 +348,13 @@ int main(int argc, char** argv) {
                       "folder for labelled.ply, segment_NNN.ply and segments.json")
       ->required();
   segment->add_option("--method", segment_args.method, "segmentation method")
-      ->check(CLI::IsMember({"table_top", "planes", "euclidean", "region_growing", "ground"}));
+      ->check(CLI::IsMember({"table_top", "planes", "euclidean", "region_growing", "min_cut", "ground"}));
+  segment->add_option("--seed", segment_args.seed, "min_cut: a point on the object, x,y,z")
+      ->delimiter(',')
+      ->expected(3);
+  segment->add_option("--radius", segment_args.radius,
+                      "min_cut: a little above the object's horizontal radius (metres)")
+      ->check(CLI::PositiveNumber);
   segment->add_option("--plane-distance", segment_args.plane_distance,
                       "RANSAC plane inlier distance in metres")
       ->check(CLI::PositiveNumber);

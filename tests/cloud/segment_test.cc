@@ -7,6 +7,7 @@
 #include <random>
 #include <vector>
 
+#include <Eigen/Geometry>
 #include <gtest/gtest.h>
 
 namespace percept::cloud {
@@ -258,6 +259,71 @@ TEST(SegmentTest, RegionGrowingSplitsTouchingSurfacesAtTheirEdges) {
   bad = ro;
   bad.k = 2;
   EXPECT_EQ(RegionGrowing(p, bad).status().code(), StatusCode::kInvalidArgument);
+}
+
+// Min-cut from a seed on a box standing on a table: the foreground is the
+// box, the table is background. Also with the scene's up axis along y.
+TEST(SegmentTest, MinCutCutsTheBoxFromTheTable) {
+  std::mt19937_64 rng(13);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<char> is_box;
+  auto add = [&](const Eigen::Vector3d& q, bool box) {
+    pts.push_back(q);
+    is_box.push_back(box);
+  };
+  for (int i = 0; i < 20000; ++i) {
+    const Eigen::Vector3d q(u(rng), u(rng), 0);
+    if (q.x() > 0.4 && q.x() < 0.6 && q.y() > 0.4 && q.y() < 0.6) continue;  // under the box
+    add(q, false);
+  }
+  for (int i = 0; i < 1600; ++i) {
+    const double a = 0.4 + 0.2 * u(rng), b = 0.15 * u(rng);
+    add({a, 0.4 + 0.2 * u(rng), 0.15}, true);  // top
+    add({0.4, a, b}, true);                    // sides
+    add({0.6, a, b}, true);
+    add({a, 0.4, b}, true);
+    add({a, 0.6, b}, true);
+  }
+  const Eigen::Matrix3d z_to_y =
+      Eigen::AngleAxisd(-M_PI / 2, Eigen::Vector3d::UnitX()).toRotationMatrix();  // z -> y
+  for (const bool y_up : {false, true}) {
+    SCOPED_TRACE(y_up ? "y up" : "z up");
+    PointSet p;
+    p.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
+    for (size_t i = 0; i < pts.size(); ++i) {
+      p.positions.col(static_cast<Eigen::Index>(i)) = y_up ? Eigen::Vector3d(z_to_y * pts[i]) : pts[i];
+    }
+    p.origin = Eigen::Vector3d(100, 200, 300);  // the seed is in world coordinates
+    MinCutOptions o;
+    o.seed = Eigen::Vector3d(0.5, 0.5, 0.15);
+    o.up = Eigen::Vector3d::UnitZ();
+    if (y_up) {
+      o.seed = z_to_y * o.seed;
+      o.up = z_to_y * o.up;
+    }
+    o.seed += p.origin;
+    o.radius = 0.2;  // a little above the box's horizontal half diagonal, 0.14
+    auto cut = MinCutSegment(p, o);
+    ASSERT_TRUE(cut.ok()) << cut.status().ToString();
+    size_t tp = 0, boxes = 0;
+    for (char b : is_box) boxes += b;
+    for (int i : cut->foreground) tp += is_box[static_cast<size_t>(i)];
+    const double precision = static_cast<double>(tp) / std::max<size_t>(1, cut->foreground.size());
+    const double recall = static_cast<double>(tp) / static_cast<double>(boxes);
+    std::printf("min-cut: %zu foreground points, precision %.3f, recall %.3f, sigma %.4f, flow %.2f\n",
+                cut->foreground.size(), precision, recall, cut->sigma, cut->max_flow);
+    EXPECT_GT(precision, 0.95);
+    EXPECT_GT(recall, 0.9);
+    EXPECT_GT(cut->sigma, 0);
+  }
+  MinCutOptions bad;
+  bad.radius = 0;
+  PointSet tiny;
+  tiny.positions = Eigen::Matrix3Xd::Random(3, 100);
+  EXPECT_EQ(MinCutSegment(tiny, bad).status().code(), StatusCode::kInvalidArgument);
+  tiny.positions = Eigen::Matrix3Xd::Random(3, 5);
+  EXPECT_EQ(MinCutSegment(tiny, MinCutOptions()).status().code(), StatusCode::kFailedPrecondition);
 }
 
 }  // namespace

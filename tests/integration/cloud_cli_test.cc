@@ -2,7 +2,9 @@
 // on synthetic clouds written by the test (known motion or labels, so exact
 // ground truth), and on the Stanford bunny scans when ../shared/datasets is
 // present.
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -15,6 +17,7 @@
 #include "bunny_data.h"
 #include "integration/run_util.h"
 #include "percept/core/atomic_file.h"
+#include "percept/cloud/io.h"
 #include "percept/core/ply.h"
 
 namespace percept {
@@ -268,6 +271,64 @@ TEST(SegmentCli, RegionGrowingSplitsTheTableFromTheBoxTops) {
     }
     EXPECT_TRUE(found) << "no flat segment at z = " << h << ": " << doc.dump(1);
   }
+}
+
+// Min-cut through the CLI: the box under the seed is the object, the table
+// and the other box are background; a missing seed is a usage error.
+TEST(SegmentCli, MinCutTakesTheBoxUnderTheSeed) {
+  const std::string dir = FreshDir("segment_min_cut");
+  std::mt19937_64 rng(14);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<char> first_box;
+  for (int i = 0; i < 15000; ++i) {
+    const Eigen::Vector3d q(u(rng) - 0.5, u(rng) - 0.5, 0);
+    if (std::abs(q.x() + 0.2) < 0.05 && std::abs(q.y()) < 0.05) continue;  // under the first box
+    pts.push_back(q);
+    first_box.push_back(0);
+  }
+  for (const auto& [cx, h] : {std::pair<double, double>{-0.2, 0.1}, {0.25, 0.15}}) {
+    for (int i = 0; i < 2000; ++i) {
+      pts.emplace_back(cx + 0.1 * u(rng) - 0.05, 0.1 * u(rng) - 0.05, h);
+      pts.emplace_back(cx + 0.05, 0.1 * u(rng) - 0.05, u(rng) * h);
+      pts.emplace_back(cx - 0.05, 0.1 * u(rng) - 0.05, u(rng) * h);
+      for (int k = 0; k < 3; ++k) first_box.push_back(cx < 0);
+    }
+  }
+  PointSet cloud;
+  cloud.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
+  for (size_t i = 0; i < pts.size(); ++i) cloud.positions.col(static_cast<Eigen::Index>(i)) = pts[i];
+  WritePly(dir + "/scene.ply", cloud);
+  const auto r = RunPercept({"segment", "--cloud", dir + "/scene.ply", "--out", dir + "/out",
+                             "--method", "min_cut", "--seed", "-0.2,0,0.1", "--radius", "0.1"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream in(dir + "/out/segments.json");
+  ASSERT_TRUE(in) << "no segments.json";
+  const nlohmann::json doc = nlohmann::json::parse(in);
+  EXPECT_EQ(doc["labels"], "1 object, 2 background");
+  ASSERT_EQ(doc["segments"].size(), 2u) << doc.dump(1);
+  // The object's points, read back from labelled.ply's labels, against the truth.
+  auto labelled = cloud::ReadCloud(dir + "/out/labelled.ply");
+  ASSERT_TRUE(labelled.ok()) << labelled.status().ToString();
+  ASSERT_EQ(labelled->labels.size(), static_cast<Eigen::Index>(pts.size()));
+  size_t tp = 0, object = 0, truth = 0;
+  for (size_t i = 0; i < pts.size(); ++i) {
+    const bool in_object = labelled->labels(static_cast<Eigen::Index>(i)) == 1;
+    object += in_object;
+    truth += first_box[i];
+    tp += in_object && first_box[i];
+  }
+  const double precision = static_cast<double>(tp) / std::max<size_t>(1, object);
+  const double recall = static_cast<double>(tp) / static_cast<double>(truth);
+  std::printf("min-cut CLI: precision %.3f, recall %.3f\n", precision, recall);
+  EXPECT_GT(precision, 0.95);
+  EXPECT_GT(recall, 0.9);
+  EXPECT_NE(r.out.find("object "), std::string::npos) << r.out;
+
+  const auto no_seed = RunPercept({"segment", "--cloud", dir + "/scene.ply", "--out", dir + "/o2",
+                                   "--method", "min_cut"});
+  EXPECT_EQ(no_seed.exit_code, 2);
+  EXPECT_NE(no_seed.err.find("--method min_cut needs --seed x,y,z"), std::string::npos) << no_seed.err;
 }
 
 TEST(CompareCli, FindsABumpAfterAlignment) {

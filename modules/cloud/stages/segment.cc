@@ -115,6 +115,29 @@ Status Run(pipeline::StageContext& ctx) {
                    "input's labels",
                    100 * e.type1, 100 * e.type2, 100 * e.total);
     }
+  } else if (method == "min_cut") {
+    cloud::MinCutOptions mc;
+    mc.seed = Eigen::Vector3d(p["min_cut_seed"][0], p["min_cut_seed"][1], p["min_cut_seed"][2]);
+    if (p.contains("min_cut_up") && p["min_cut_up"].is_array()) {
+      mc.up = Eigen::Vector3d(p["min_cut_up"][0], p["min_cut_up"][1], p["min_cut_up"][2]);
+    }
+    mc.radius = p["min_cut_radius"];
+    mc.sigma = p["min_cut_sigma"];
+    mc.k = static_cast<int>(p["min_cut_k"]);
+    mc.source_weight = p["min_cut_source_weight"];
+    PERCEPT_ASSIGN_OR_RETURN(cloud::MinCutResult cut, cloud::MinCutSegment(points, mc));
+    std::vector<bool> in_object(points.size(), false);
+    for (int i : cut.foreground) in_object[static_cast<size_t>(i)] = true;
+    segments.assign(2, {});
+    for (size_t i = 0; i < points.size(); ++i) {
+      if (points.positions.col(static_cast<Eigen::Index>(i)).allFinite()) {
+        segments[in_object[i] ? 0 : 1].push_back(static_cast<int>(i));
+      }
+    }
+    m["object_points"] = segments[0].size();
+    m["background_points"] = segments[1].size();
+    m["max_flow"] = cut.max_flow;
+    m["sigma"] = cut.sigma;
   } else if (method == "region_growing") {
     cloud::RegionGrowingOptions r;
     r.k = static_cast<int>(p["region_k"]);
@@ -153,7 +176,8 @@ Status Run(pipeline::StageContext& ctx) {
   const json doc = {{"method", method},
                     {"labels", method == "table_top"
                                    ? "0 unassigned, 1 table plane, 2.. objects (largest first)"
-                               : method == "ground" ? "1 ground, 2 objects"
+                               : method == "ground"  ? "1 ground, 2 objects"
+                               : method == "min_cut" ? "1 object, 2 background"
                                                     : "0 unassigned, 1.. segments (largest first)"},
                     {"points", points.size()},
                     {"segments", list}};
@@ -182,10 +206,11 @@ pipeline::StageDef SegmentStage() {
       "growing on normals and curvature, airborne ground";
   def.params = {
       ParamSpec::Enum("method", "table_top",
-                      {"table_top", "planes", "euclidean", "region_growing", "ground"})
+                      {"table_top", "planes", "euclidean", "region_growing", "min_cut", "ground"})
           .Doc("table_top: dominant plane then clusters above it; planes: iterative RANSAC "
                "planes; euclidean: clusters of the whole cloud; region_growing: smooth surfaces "
-               "split at edges (normals and curvature); ground: bare earth of airborne LiDAR "
+               "split at edges (normals and curvature); min_cut: the object around a seed point "
+               "(label 1) against the background (label 2); ground: bare earth of airborne LiDAR "
                "(label 1) and objects (label 2)"),
       ParamSpec::Double("plane_distance", 0.01).Range(1e-9, 1e6).Doc(
           "RANSAC plane inlier distance in metres"),
@@ -204,6 +229,19 @@ pipeline::StageDef SegmentStage() {
       ParamSpec::Double("region_max_curvature", 0.05).Range(1e-9, 1.0).Doc(
           "region_growing: joined points grow the region only below this surface variation "
           "(lambda0 / sum of eigenvalues; 1/3 is the largest)"),
+      ParamSpec::DoubleList("min_cut_seed").Items(3, 3).Optional().Doc(
+          "min_cut: a point [x, y, z] on the object (required)"),
+      ParamSpec::Double("min_cut_radius", 0.1).Range(1e-9, 1e6).Doc(
+          "min_cut: a little above the object's horizontal radius (metres)"),
+      ParamSpec::Double("min_cut_sigma", 0.0).Range(0, 1e6).Doc(
+          "min_cut: smoothness distance (metres); 0 = three times the median point spacing"),
+      ParamSpec::Int("min_cut_k", 14).Range(2, 1000).Doc("min_cut: neighbours per point in the graph"),
+      ParamSpec::Double("min_cut_source_weight", 0.8).Range(1e-9, 1e6).Doc(
+          "min_cut: what any point costs as background (as foreground: its horizontal distance "
+          "to the seed / min_cut_radius)"),
+      ParamSpec::DoubleList("min_cut_up").Items(3, 3).Optional().Doc(
+          "min_cut: the up axis [x, y, z] (unset: z); the background penalty grows with the "
+          "distance across it"),
       ParamSpec::Double("min_height", 0.01).Range(0, 1e6).Doc(
           "table_top: object points lie at least this high above the table (metres)"),
       ParamSpec::Double("max_height", 1.0).Range(0, 1e6).Doc(
@@ -237,6 +275,9 @@ pipeline::StageDef SegmentStage() {
     }
     const int64_t mx = p["max_cluster_size"], mn = p["min_cluster_size"];
     if (mx != 0 && mx < mn) errors.emplace_back("max_cluster_size", "is below min_cluster_size");
+    if (p["method"] == "min_cut" && !(p.contains("min_cut_seed") && p["min_cut_seed"].is_array())) {
+      errors.emplace_back("min_cut_seed", "is required by method min_cut: a point [x, y, z] on the object");
+    }
     return errors;
   };
   return def;

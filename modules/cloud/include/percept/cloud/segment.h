@@ -1,6 +1,6 @@
 // Segmentation: RANSAC planes (ours, in the geometry module's RANSAC engine),
-// Euclidean clusters, region growing on normals and curvature, and the
-// "TableTop" recipe (dominant plane, then
+// Euclidean clusters, region growing on normals and curvature, min-cut
+// foreground extraction (PCL), and the "TableTop" recipe (dominant plane, then
 // Euclidean clusters of what lies above it, inside the table's outline; the
 // table is the plane's inliers without the small pieces, under 2% of the
 // largest, that lie apart from it).
@@ -98,6 +98,37 @@ struct RegionGrowingOptions {
 StatusOr<std::vector<std::vector<int>>> RegionGrowing(const PointSet& points,
                                                       const RegionGrowingOptions& options,
                                                       const std::vector<int>& candidates = {});
+
+struct MinCutOptions {
+  Eigen::Vector3d seed = Eigen::Vector3d::Zero();  // a point on the object (world coordinates)
+  // The background penalty grows with the distance from the seed measured
+  // across this axis (horizontally, for a z-up scene).
+  Eigen::Vector3d up = Eigen::Vector3d::UnitZ();
+  // A little above the object's horizontal radius (metres, > 0): a point
+  // costs distance / radius as foreground (and source_weight as background).
+  double radius = 0.1;
+  // Smoothness: neighbours at distance d are tied by exp(-(d / sigma)^2);
+  // 0 = three times the median nearest-neighbour distance of the cloud.
+  double sigma = 0;
+  int k = 14;                 // neighbours per point in the graph (>= 2)
+  double source_weight = 0.8;  // the cost of any point as background (PCL's source weight)
+  Status Check() const;
+};
+
+struct MinCutResult {
+  std::vector<int> foreground;  // point indices, sorted
+  double max_flow = 0;          // the cut's cost
+  double sigma = 0;             // the smoothness used
+};
+
+// Min-cut foreground/background segmentation from a seed point (Golovinsky
+// & Funkhouser 2009) through PCL's MinCutSegmentation: a k-nearest-neighbour
+// graph with smoothness edges; each point costs source_weight as background
+// and (horizontal distance to the seed) / radius as foreground. Among
+// `candidates` (all finite points when empty). FailedPrecondition with fewer
+// than k + 1 points.
+StatusOr<MinCutResult> MinCutSegment(const PointSet& points, const MinCutOptions& options,
+                                     const std::vector<int>& candidates = {});
 
 struct TableTopOptions {
   PlaneRansacOptions plane;  // the table
