@@ -5,8 +5,10 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <random>
 #include <sstream>
 
@@ -329,6 +331,103 @@ TEST(SegmentCli, MinCutTakesTheBoxUnderTheSeed) {
                                    "--method", "min_cut"});
   EXPECT_EQ(no_seed.exit_code, 2);
   EXPECT_NE(no_seed.err.find("--method min_cut needs --seed x,y,z"), std::string::npos) << no_seed.err;
+}
+
+// The float properties of a binary little-endian PLY by name (read
+// independently of the code under test).
+std::map<std::string, std::vector<double>> ReadPlyColumns(const std::string& path) {
+  const std::string bytes = Process::Slurp(path);
+  const size_t end = bytes.find("end_header\n");
+  std::map<std::string, std::vector<double>> out;
+  if (end == std::string::npos) return out;
+  std::istringstream header(bytes.substr(0, end));
+  std::vector<std::pair<std::string, std::string>> props;  // type, name
+  size_t count = 0;
+  for (std::string line; std::getline(header, line);) {
+    std::istringstream l(line);
+    std::string word, type, name;
+    l >> word;
+    if (word == "element") l >> name >> count;
+    if (word == "property" && (l >> type >> name)) props.emplace_back(type, name);
+  }
+  const std::map<std::string, size_t> size = {{"double", 8}, {"float", 4}, {"uchar", 1}, {"int", 4}};
+  size_t record = 0;
+  for (const auto& [type, name] : props) record += size.at(type);
+  const char* data = bytes.data() + end + 11;
+  for (size_t i = 0; i < count; ++i) {
+    size_t at = i * record;
+    for (const auto& [type, name] : props) {
+      double v = 0;
+      if (type == "double") {
+        std::memcpy(&v, data + at, 8);
+      } else if (type == "float") {
+        float f;
+        std::memcpy(&f, data + at, 4);
+        v = f;
+      }
+      out[name].push_back(v);
+      at += size.at(type);
+    }
+  }
+  return out;
+}
+
+double MedianOf(std::vector<double> v) {
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+// The attributes stage on a sphere of radius 0.5 (k1 = k2 = 2, K = 4, H = 2
+// with outward normals) and a cylinder of radius 0.25 (k1 = 4, k2 = 0, K = 0,
+// H = 2, k1 across the axis).
+TEST(AttributesStage, CurvaturesOfASphereAndACylinder) {
+  const std::string dir = FreshDir("attributes");
+  std::mt19937_64 rng(15);
+  std::normal_distribution<double> g(0, 1);
+  std::uniform_real_distribution<double> u(0, 1);
+  PointSet sphere, cylinder;
+  sphere.positions.resize(3, 20000);
+  sphere.normals.resize(3, 20000);
+  cylinder.positions.resize(3, 20000);
+  cylinder.normals.resize(3, 20000);
+  for (Eigen::Index i = 0; i < 20000; ++i) {
+    const Eigen::Vector3d d = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+    sphere.positions.col(i) = 0.5 * d;
+    sphere.normals.col(i) = d.cast<float>();
+    const double a = 2 * M_PI * u(rng);
+    cylinder.positions.col(i) << 0.25 * std::cos(a), 0.25 * std::sin(a), u(rng);
+    cylinder.normals.col(i) << static_cast<float>(std::cos(a)), static_cast<float>(std::sin(a)), 0.f;
+  }
+  WritePly(dir + "/sphere.ply", sphere);
+  WritePly(dir + "/cylinder.ply", cylinder);
+  struct Expect {
+    const char* name;
+    double k1, k2, gaussian, mean;
+  };
+  for (const Expect& e : {Expect{"sphere", 2, 2, 4, 2}, Expect{"cylinder", 4, 0, 0, 2}}) {
+    SCOPED_TRACE(e.name);
+    const std::string config = dir + "/" + e.name + ".yaml";
+    std::ofstream(config) << "version: 1\nstages:\n  - load_cloud: {path: " << dir << "/" << e.name
+                          << ".ply}\n  - attributes: {k: 40}\n";
+    const auto r = RunPercept({"run", config, "--workspace", dir + "/ws_" + e.name});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const auto cols = ReadPlyColumns(dir + "/ws_" + e.name + "/attributes/attributes.ply");
+    for (const char* name : {"x", "nx", "k1", "k2", "gaussian_curvature", "mean_curvature", "k1_dir_z"}) {
+      ASSERT_EQ(cols.count(name), 1u) << name;
+      ASSERT_EQ(cols.at(name).size(), 20000u) << name;
+    }
+    // Within 5% of the largest curvature (sampling noise of the quadric fit).
+    const double tol = 0.05 * e.k1;
+    EXPECT_NEAR(MedianOf(cols.at("k1")), e.k1, tol);
+    EXPECT_NEAR(MedianOf(cols.at("k2")), e.k2, tol);
+    EXPECT_NEAR(MedianOf(cols.at("gaussian_curvature")), e.gaussian, 2 * tol * e.k1);
+    EXPECT_NEAR(MedianOf(cols.at("mean_curvature")), e.mean, tol);
+    if (std::string(e.name) == "cylinder") {
+      std::vector<double> axial;  // |k1 direction . axis|: 0 across the axis
+      for (double z : cols.at("k1_dir_z")) axial.push_back(std::abs(z));
+      EXPECT_LT(MedianOf(axial), 0.05);
+    }
+  }
 }
 
 TEST(CompareCli, FindsABumpAfterAlignment) {

@@ -12,6 +12,7 @@ namespace percept::stages {
 pipeline::StageDef LoadCloudStage();
 pipeline::StageDef FilterStage();
 pipeline::StageDef NormalsStage();
+pipeline::StageDef AttributesStage();
 pipeline::StageDef RegisterStage();
 pipeline::StageDef SegmentStage();
 pipeline::StageDef CompareStage();

@@ -59,8 +59,8 @@ void AddCloudMetrics(const PointSet& points, nlohmann::json* metrics) {
 }
 
 Status RegisterCloudStages(pipeline::StageRegistry& registry) {
-  for (auto make : {LoadCloudStage, FilterStage, NormalsStage, RegisterStage, SegmentStage,
-                    CompareStage, FitPrimitivesStage}) {
+  for (auto make : {LoadCloudStage, FilterStage, NormalsStage, AttributesStage, RegisterStage,
+                    SegmentStage, CompareStage, FitPrimitivesStage}) {
     PERCEPT_RETURN_IF_ERROR(registry.Register(make()));
   }
   return Status::Ok();

@@ -18,7 +18,8 @@ void Put(std::string* out, T v) {
 }  // namespace
 
 std::string PointSetToPly(const PointSet& points, bool binary,
-                          const std::vector<std::string>& comments) {
+                          const std::vector<std::string>& comments,
+                          const std::vector<PlyScalarField>& extra) {
   std::ostringstream header;
   header << "ply\nformat " << (binary ? "binary_little_endian" : "ascii") << " 1.0\n";
   header << "comment written by percept\n";
@@ -29,6 +30,7 @@ std::string PointSetToPly(const PointSet& points, bool binary,
   if (points.HasColors()) header << "property uchar red\nproperty uchar green\nproperty uchar blue\n";
   if (points.HasIntensities()) header << "property float intensity\n";
   if (points.HasLabels()) header << "property int label\n";
+  for (const PlyScalarField& f : extra) header << "property float " << f.name << "\n";
   header << "end_header\n";
   std::string out = header.str();
   for (size_t k = 0; k < points.size(); ++k) {
@@ -40,6 +42,7 @@ std::string PointSetToPly(const PointSet& points, bool binary,
       if (points.HasColors()) for (int d = 0; d < 3; ++d) Put(&out, points.colors(d, i));
       if (points.HasIntensities()) Put(&out, points.intensities(i));
       if (points.HasLabels()) Put(&out, static_cast<int32_t>(points.labels(i)));
+      for (const PlyScalarField& f : extra) Put(&out, f.values(i));
     } else {
       out += FormatDouble17(p[0]) + " " + FormatDouble17(p[1]) + " " + FormatDouble17(p[2]);
       if (points.HasNormals()) {
@@ -50,6 +53,7 @@ std::string PointSetToPly(const PointSet& points, bool binary,
       }
       if (points.HasIntensities()) out += " " + FormatDouble17(points.intensities(i));
       if (points.HasLabels()) out += " " + std::to_string(points.labels(i));
+      for (const PlyScalarField& f : extra) out += " " + FormatDouble17(f.values(i));
       out += "\n";
     }
   }
