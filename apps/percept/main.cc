@@ -348,7 +348,8 @@ int main(int argc, char** argv) {
                       "folder for labelled.ply, segment_NNN.ply and segments.json")
       ->required();
   segment->add_option("--method", segment_args.method, "segmentation method")
-      ->check(CLI::IsMember({"table_top", "planes", "euclidean", "region_growing", "min_cut", "ground"}));
+      ->check(CLI::IsMember(
+          {"table_top", "planes", "em_planes", "euclidean", "region_growing", "min_cut", "ground"}));
   segment->add_option("--seed", segment_args.seed, "min_cut: a point on the object, x,y,z")
       ->delimiter(',')
       ->expected(3);

@@ -326,5 +326,99 @@ TEST(SegmentTest, MinCutCutsTheBoxFromTheTable) {
   EXPECT_EQ(MinCutSegment(tiny, MinCutOptions()).status().code(), StatusCode::kFailedPrecondition);
 }
 
+// EM planes on a tilted room: floor and a table top (one family), two
+// opposite walls (another) and a third wall, 3 mm noise, 1000 outliers.
+TEST(SegmentTest, EmPlanesFindParallelFamiliesAndTheirPoints) {
+  std::mt19937_64 rng(16);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 0.003);
+  struct TruePlane {
+    Eigen::Vector3d normal;
+    double d;  // n . p + d = 0 in the room's frame
+  };
+  const std::vector<TruePlane> truth_planes = {{{0, 0, 1}, 0},   {{0, 0, 1}, -0.75}, {{1, 0, 0}, 0},
+                                               {{1, 0, 0}, -3}, {{0, 1, 0}, 0}};
+  std::vector<Eigen::Vector3d> pts;
+  std::vector<int> truth;  // plane index, -1 outlier
+  auto add = [&](Eigen::Vector3d q, int plane) {
+    if (plane >= 0) q += noise(rng) * truth_planes[static_cast<size_t>(plane)].normal;
+    pts.push_back(q);
+    truth.push_back(plane);
+  };
+  for (int i = 0; i < 6000; ++i) add({3 * u(rng), 3 * u(rng), 0}, 0);
+  for (int i = 0; i < 1500; ++i) add({1 + u(rng), 1 + u(rng), 0.75}, 1);
+  for (int i = 0; i < 4000; ++i) add({0, 3 * u(rng), 2.5 * u(rng)}, 2);
+  for (int i = 0; i < 4000; ++i) add({3, 3 * u(rng), 2.5 * u(rng)}, 3);
+  for (int i = 0; i < 4000; ++i) add({3 * u(rng), 0, 2.5 * u(rng)}, 4);
+  for (int i = 0; i < 1000; ++i) add({3 * u(rng), 3 * u(rng), 2.5 * u(rng)}, -1);
+  const Eigen::Matrix3d rot = Eigen::AngleAxisd(0.35, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  const Eigen::Vector3d shift(5, -2, 1);
+  PointSet p;
+  p.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
+  for (size_t i = 0; i < pts.size(); ++i) p.positions.col(static_cast<Eigen::Index>(i)) = rot * pts[i] + shift;
+
+  EmPlanesOptions o;
+  o.ransac.distance = 0.01;
+  o.max_planes = 5;
+  o.min_inliers = 500;
+  auto em = EmPlanes(p, o);
+  ASSERT_TRUE(em.ok()) << em.status().ToString();
+  ASSERT_EQ(em->planes.size(), 5u);
+  EXPECT_EQ(em->directions.size(), 3u);
+  std::printf("EM planes: %d iterations, mean log-likelihood %.4f\n", em->iterations, em->mean_log_likelihood);
+  auto ransac = ExtractPlanes(p, o.ransac, 5, 500);
+  ASSERT_TRUE(ransac.ok());
+  ASSERT_EQ(ransac->size(), 5u);
+  std::vector<int> family_of_truth(truth_planes.size(), -1);
+  for (size_t t = 0; t < truth_planes.size(); ++t) {
+    SCOPED_TRACE("true plane " + std::to_string(t));
+    const Eigen::Vector3d n = rot * truth_planes[t].normal;
+    const Eigen::Vector3d on = rot * (-truth_planes[t].d * truth_planes[t].normal) + shift;  // a point on it
+    // The EM plane through that point with that normal.
+    int match = -1;
+    for (size_t j = 0; j < em->planes.size(); ++j) {
+      const Plane& e = em->planes[j].plane;
+      if (std::abs(std::abs(e.normal.dot(n)) - 1) < 1e-3 && std::abs(e.SignedDistance(on)) < 0.01) {
+        match = static_cast<int>(j);
+      }
+    }
+    ASSERT_GE(match, 0);
+    const EmPlane& e = em->planes[static_cast<size_t>(match)];
+    const double angle = std::acos(std::min(1.0, std::abs(e.plane.normal.dot(n)))) * 180 / M_PI;
+    double ransac_angle = 90;
+    for (const PlaneFit& f : *ransac) {
+      if (std::abs(f.plane.SignedDistance(on)) < 0.01) {
+        ransac_angle = std::min(ransac_angle, std::acos(std::min(1.0, std::abs(f.plane.normal.dot(n)))) * 180 / M_PI);
+      }
+    }
+    size_t tp = 0, size = 0;
+    for (int i : e.points) tp += truth[static_cast<size_t>(i)] == static_cast<int>(t);
+    for (int l : truth) size += l == static_cast<int>(t);
+    const double precision = static_cast<double>(tp) / static_cast<double>(e.points.size());
+    const double recall = static_cast<double>(tp) / static_cast<double>(size);
+    std::printf("plane %zu: normal error %.4f deg (RANSAC %.4f), offset error %.2f mm, precision %.4f, "
+                "recall %.4f\n", t, angle, ransac_angle, 1000 * std::abs(e.plane.SignedDistance(on)),
+                precision, recall);
+    EXPECT_LT(angle, 0.02);  // measured 0.001-0.005 deg
+    EXPECT_LE(angle, ransac_angle) << "the shared normal is no worse than RANSAC's own";
+    EXPECT_LT(std::abs(e.plane.SignedDistance(on)), 0.001);  // measured 0.01-0.10 mm
+    EXPECT_GT(precision, 0.97);
+    EXPECT_GT(recall, 0.95);
+    family_of_truth[t] = e.family;
+  }
+  EXPECT_EQ(family_of_truth[0], family_of_truth[1]) << "floor and table top are parallel";
+  EXPECT_EQ(family_of_truth[2], family_of_truth[3]) << "the opposite walls are parallel";
+  EXPECT_NE(family_of_truth[0], family_of_truth[2]);
+  EXPECT_NE(family_of_truth[2], family_of_truth[4]);
+  EXPECT_NE(family_of_truth[0], family_of_truth[4]);
+
+  EmPlanesOptions bad = o;
+  bad.parallel_deg = 95;
+  EXPECT_EQ(EmPlanes(p, bad).status().code(), StatusCode::kInvalidArgument);
+  bad = o;
+  bad.min_inliers = 100000;
+  EXPECT_EQ(EmPlanes(p, bad).status().code(), StatusCode::kFailedPrecondition);
+}
+
 }  // namespace
 }  // namespace percept::cloud

@@ -275,6 +275,43 @@ TEST(SegmentCli, RegionGrowingSplitsTheTableFromTheBoxTops) {
   }
 }
 
+// EM planes through the CLI: the floor and a table top are one family of
+// parallel planes, the wall another.
+TEST(SegmentCli, EmPlanesNameTheirFamilies) {
+  const std::string dir = FreshDir("segment_em");
+  std::mt19937_64 rng(17);
+  std::uniform_real_distribution<double> u(0, 1);
+  std::normal_distribution<double> noise(0, 0.002);
+  std::vector<Eigen::Vector3d> pts;
+  for (int i = 0; i < 8000; ++i) pts.emplace_back(2 * u(rng), 2 * u(rng), noise(rng));
+  for (int i = 0; i < 3000; ++i) pts.emplace_back(0.5 + u(rng), 0.5 + 0.5 * u(rng), 0.7 + noise(rng));
+  for (int i = 0; i < 5000; ++i) pts.emplace_back(noise(rng), 2 * u(rng), 2 * u(rng));
+  PointSet cloud;
+  cloud.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
+  for (size_t i = 0; i < pts.size(); ++i) cloud.positions.col(static_cast<Eigen::Index>(i)) = pts[i];
+  WritePly(dir + "/room.ply", cloud);
+  const auto r = RunPercept({"segment", "--cloud", dir + "/room.ply", "--out", dir + "/out", "--method",
+                             "em_planes", "--min-cluster-size", "1000"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream in(dir + "/out/segments.json");
+  const nlohmann::json doc = nlohmann::json::parse(in);
+  ASSERT_EQ(doc["segments"].size(), 3u) << doc.dump(1);
+  int floor = -1, table = -1, wall = -1;
+  for (const auto& s : doc["segments"]) {
+    const auto& n = s["plane"];
+    ASSERT_TRUE(s.contains("family"));
+    if (std::abs(n[2].get<double>()) > 0.999) {
+      (std::abs(s["centroid"][2].get<double>()) < 0.01 ? floor : table) = s["family"];
+    } else if (std::abs(n[0].get<double>()) > 0.999) {
+      wall = s["family"];
+    }
+  }
+  EXPECT_GE(floor, 0);
+  EXPECT_EQ(floor, table);
+  EXPECT_GE(wall, 0);
+  EXPECT_NE(wall, floor);
+}
+
 // Min-cut through the CLI: the box under the seed is the object, the table
 // and the other box are background; a missing seed is a usage error.
 TEST(SegmentCli, MinCutTakesTheBoxUnderTheSeed) {

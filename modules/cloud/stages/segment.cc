@@ -59,6 +59,7 @@ Status Run(pipeline::StageContext& ctx) {
 
   std::vector<std::vector<int>> segments;  // segments[k] gets label k + 1
   json planes = json::array();
+  std::vector<int> plane_families;  // em_planes: the family of each plane
   auto& m = ctx.metrics();
   if (method == "table_top") {
     cloud::TableTopOptions o;
@@ -115,6 +116,22 @@ Status Run(pipeline::StageContext& ctx) {
                    "input's labels",
                    100 * e.type1, 100 * e.type2, 100 * e.total);
     }
+  } else if (method == "em_planes") {
+    cloud::EmPlanesOptions em;
+    em.ransac = plane;
+    em.max_planes = static_cast<int>(p["max_planes"]);
+    em.min_inliers = clusters.min_size;
+    em.parallel_deg = p["em_parallel_deg"];
+    em.max_iterations = static_cast<int>(p["em_iterations"]);
+    PERCEPT_ASSIGN_OR_RETURN(cloud::EmPlanesResult fit, cloud::EmPlanes(points, em));
+    for (auto& e : fit.planes) {
+      planes.push_back(PlaneJson(e.plane, points));
+      plane_families.push_back(e.family);
+      segments.push_back(std::move(e.points));
+    }
+    m["families"] = fit.directions.size();
+    m["em_iterations"] = fit.iterations;
+    m["mean_log_likelihood"] = fit.mean_log_likelihood;
   } else if (method == "min_cut") {
     cloud::MinCutOptions mc;
     mc.seed = Eigen::Vector3d(p["min_cut_seed"][0], p["min_cut_seed"][1], p["min_cut_seed"][2]);
@@ -163,6 +180,7 @@ Status Run(pipeline::StageContext& ctx) {
     assigned += segments[k].size();
     json s = SegmentJson(points, label, segments[k]);
     if (k < planes.size()) s["plane"] = planes[k];
+    if (k < plane_families.size()) s["family"] = plane_families[k];
     char name[32];
     std::snprintf(name, sizeof(name), "segment_%03d.ply", label);
     s["file"] = name;
@@ -206,16 +224,21 @@ pipeline::StageDef SegmentStage() {
       "growing on normals and curvature, airborne ground";
   def.params = {
       ParamSpec::Enum("method", "table_top",
-                      {"table_top", "planes", "euclidean", "region_growing", "min_cut", "ground"})
+                      {"table_top", "planes", "em_planes", "euclidean", "region_growing", "min_cut",
+                       "ground"})
           .Doc("table_top: dominant plane then clusters above it; planes: iterative RANSAC "
-               "planes; euclidean: clusters of the whole cloud; region_growing: smooth surfaces "
+               "planes; em_planes: RANSAC planes refined by EM, parallel ones sharing a normal; "
+               "euclidean: clusters of the whole cloud; region_growing: smooth surfaces "
                "split at edges (normals and curvature); min_cut: the object around a seed point "
                "(label 1) against the background (label 2); ground: bare earth of airborne LiDAR "
                "(label 1) and objects (label 2)"),
       ParamSpec::Double("plane_distance", 0.01).Range(1e-9, 1e6).Doc(
           "RANSAC plane inlier distance in metres"),
       ParamSpec::Int("plane_iterations", 1000).Range(1, 1e7).Doc("RANSAC trials per plane"),
-      ParamSpec::Int("max_planes", 10).Range(1, 1000).Doc("planes: the most extracted"),
+      ParamSpec::Int("max_planes", 10).Range(1, 1000).Doc("planes, em_planes: the most extracted"),
+      ParamSpec::Double("em_parallel_deg", 5.0).Range(0, 89.9).Doc(
+          "em_planes: planes within this angle form a family sharing one normal"),
+      ParamSpec::Int("em_iterations", 50).Range(1, 10000).Doc("em_planes: EM iterations at most"),
       ParamSpec::Double("cluster_tolerance", 0.02).Range(1e-9, 1e6).Doc(
           "points closer than this (metres) join one cluster"),
       ParamSpec::Int("min_cluster_size", 100).Range(1, 1e9).Doc(

@@ -1,6 +1,7 @@
 // Segmentation: RANSAC planes (ours, in the geometry module's RANSAC engine),
 // Euclidean clusters, region growing on normals and curvature, min-cut
-// foreground extraction (PCL), and the "TableTop" recipe (dominant plane, then
+// foreground extraction (PCL), EM planes with parallel families, and the
+// "TableTop" recipe (dominant plane, then
 // Euclidean clusters of what lies above it, inside the table's outline; the
 // table is the plane's inliers without the small pieces, under 2% of the
 // largest, that lie apart from it).
@@ -57,6 +58,43 @@ StatusOr<PlaneFit> RansacPlane(const PointSet& points, const PlaneRansacOptions&
 StatusOr<std::vector<PlaneFit>> ExtractPlanes(const PointSet& points,
                                               const PlaneRansacOptions& options, int max_planes,
                                               size_t min_inliers);
+
+struct EmPlanesOptions {
+  PlaneRansacOptions ransac;  // the initial planes (ExtractPlanes)
+  int max_planes = 10;
+  size_t min_inliers = 100;   // initial planes with fewer are not taken
+  // Planes whose normals are within this angle (either sign) form a family
+  // of parallel planes sharing one normal, the family's main direction.
+  double parallel_deg = 5.0;
+  // Point-plane noise (metres); 0 = half the RANSAC distance.
+  double sigma = 0;
+  int max_iterations = 50;
+  double tolerance = 1e-7;  // stop when the mean log-likelihood changes less than this
+  Status Check() const;
+};
+
+struct EmPlane {
+  Plane plane;               // the family's normal, the plane's own offset
+  int family = 0;            // index into EmPlanesResult::directions
+  std::vector<int> points;   // the points it explains best (responsibility > 0.5), sorted
+};
+
+struct EmPlanesResult {
+  std::vector<EmPlane> planes;             // in the order of the initial RANSAC planes
+  std::vector<Eigen::Vector3d> directions;  // one unit normal per family
+  int iterations = 0;
+  double mean_log_likelihood = 0;  // per point, of the final mixture
+  double sigma = 0;                // the point-plane noise used
+};
+
+// Planes by expectation-maximisation with hierarchical main directions
+// (after Triebel, Burgard and Dellaert 2005): iterative RANSAC planes start a
+// mixture of Gaussian point-plane distances plus a uniform outlier
+// component over the bounding box; the planes are grouped into families of
+// parallel planes, and each M-step refits every family's shared normal (the
+// smallest eigenvector of its planes' summed weighted scatter) and every
+// plane's offset. FailedPrecondition when no initial plane is found.
+StatusOr<EmPlanesResult> EmPlanes(const PointSet& points, const EmPlanesOptions& options);
 
 struct ClusterOptions {
   double tolerance = 0.02;  // points closer than this join a cluster (metres, > 0)
