@@ -194,23 +194,34 @@ TEST(AlignCli, BunnyGlobalThenIcpFromIdentity) {
   EXPECT_LT(TranslationM(t, truth), 0.002) << r.out;
 }
 
-TEST(SegmentCli, TableTopFindsTheBoxesOnATable) {
-  const std::string dir = FreshDir("segment");
-  std::mt19937_64 rng(10);
+PointSet ToPointSet(const std::vector<Eigen::Vector3d>& pts) {
+  PointSet cloud;
+  cloud.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
+  for (size_t i = 0; i < pts.size(); ++i) cloud.positions.col(static_cast<Eigen::Index>(i)) = pts[i];
+  return cloud;
+}
+
+// A 1 m table at z = 0 (15000 points) with two 10 cm boxes on it (at
+// x = -0.2, 0.1 m high, and x = 0.25, 0.15 m high), 2000 points on each top
+// and on one side, the side from `side_base` up.
+PointSet TableWithTwoBoxes(uint64_t seed, double side_base) {
+  std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> u(0, 1);
-  // A table at z = 0 seen from z = 1.5, two boxes on it (tops and one side).
   std::vector<Eigen::Vector3d> pts;
   for (int i = 0; i < 15000; ++i) pts.emplace_back(u(rng) - 0.5, u(rng) - 0.5, 0);
   for (const auto& [cx, h] : {std::pair<double, double>{-0.2, 0.1}, {0.25, 0.15}}) {
     for (int i = 0; i < 2000; ++i) {
       pts.emplace_back(cx + 0.1 * u(rng) - 0.05, 0.1 * u(rng) - 0.05, h);
-      pts.emplace_back(cx + 0.05, 0.1 * u(rng) - 0.05, 0.012 + u(rng) * (h - 0.012));
+      pts.emplace_back(cx + 0.05, 0.1 * u(rng) - 0.05, side_base + u(rng) * (h - side_base));
     }
   }
-  PointSet cloud;
-  cloud.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
-  for (size_t i = 0; i < pts.size(); ++i) cloud.positions.col(static_cast<Eigen::Index>(i)) = pts[i];
-  WritePly(dir + "/scene.ply", cloud);
+  return ToPointSet(pts);
+}
+
+TEST(SegmentCli, TableTopFindsTheBoxesOnATable) {
+  const std::string dir = FreshDir("segment");
+  // Seen from z = 1.5; the sides stop 12 mm above the table.
+  WritePly(dir + "/scene.ply", TableWithTwoBoxes(10, 0.012));
   const auto r = RunPercept({"segment", "--cloud", dir + "/scene.ply", "--out", dir + "/out"});
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   std::ifstream in(dir + "/out/segments.json");
@@ -234,20 +245,7 @@ TEST(SegmentCli, TableTopFindsTheBoxesOnATable) {
 // comes apart at the edges into the table, the box tops and their sides.
 TEST(SegmentCli, RegionGrowingSplitsTheTableFromTheBoxTops) {
   const std::string dir = FreshDir("segment_regions");
-  std::mt19937_64 rng(12);
-  std::uniform_real_distribution<double> u(0, 1);
-  std::vector<Eigen::Vector3d> pts;
-  for (int i = 0; i < 15000; ++i) pts.emplace_back(u(rng) - 0.5, u(rng) - 0.5, 0);
-  for (const auto& [cx, h] : {std::pair<double, double>{-0.2, 0.1}, {0.25, 0.15}}) {
-    for (int i = 0; i < 2000; ++i) {
-      pts.emplace_back(cx + 0.1 * u(rng) - 0.05, 0.1 * u(rng) - 0.05, h);
-      pts.emplace_back(cx + 0.05, 0.1 * u(rng) - 0.05, u(rng) * h);
-    }
-  }
-  PointSet cloud;
-  cloud.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
-  for (size_t i = 0; i < pts.size(); ++i) cloud.positions.col(static_cast<Eigen::Index>(i)) = pts[i];
-  WritePly(dir + "/scene.ply", cloud);
+  WritePly(dir + "/scene.ply", TableWithTwoBoxes(12, 0));  // the sides reach the table
   const auto r = RunPercept({"segment", "--cloud", dir + "/scene.ply", "--out", dir + "/out",
                              "--method", "region_growing"});
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
@@ -286,10 +284,7 @@ TEST(SegmentCli, EmPlanesNameTheirFamilies) {
   for (int i = 0; i < 8000; ++i) pts.emplace_back(2 * u(rng), 2 * u(rng), noise(rng));
   for (int i = 0; i < 3000; ++i) pts.emplace_back(0.5 + u(rng), 0.5 + 0.5 * u(rng), 0.7 + noise(rng));
   for (int i = 0; i < 5000; ++i) pts.emplace_back(noise(rng), 2 * u(rng), 2 * u(rng));
-  PointSet cloud;
-  cloud.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
-  for (size_t i = 0; i < pts.size(); ++i) cloud.positions.col(static_cast<Eigen::Index>(i)) = pts[i];
-  WritePly(dir + "/room.ply", cloud);
+  WritePly(dir + "/room.ply", ToPointSet(pts));
   const auto r = RunPercept({"segment", "--cloud", dir + "/room.ply", "--out", dir + "/out", "--method",
                              "em_planes", "--min-cluster-size", "1000"});
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
@@ -334,10 +329,7 @@ TEST(SegmentCli, MinCutTakesTheBoxUnderTheSeed) {
       for (int k = 0; k < 3; ++k) first_box.push_back(cx < 0);
     }
   }
-  PointSet cloud;
-  cloud.positions.resize(3, static_cast<Eigen::Index>(pts.size()));
-  for (size_t i = 0; i < pts.size(); ++i) cloud.positions.col(static_cast<Eigen::Index>(i)) = pts[i];
-  WritePly(dir + "/scene.ply", cloud);
+  WritePly(dir + "/scene.ply", ToPointSet(pts));
   const auto r = RunPercept({"segment", "--cloud", dir + "/scene.ply", "--out", dir + "/out",
                              "--method", "min_cut", "--seed", "-0.2,0,0.1", "--radius", "0.1"});
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
