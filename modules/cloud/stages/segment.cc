@@ -220,8 +220,8 @@ pipeline::StageDef SegmentStage() {
   def.module = "cloud";
   def.version = 1;
   def.summary =
-      "Segments a cloud: table top (plane + objects), RANSAC planes, Euclidean clusters, region "
-      "growing on normals and curvature, airborne ground";
+      "Segments a cloud: table top (plane + objects), RANSAC or EM planes, Euclidean clusters, "
+      "region growing on normals and curvature, min-cut from a seed, airborne ground";
   def.params = {
       ParamSpec::Enum("method", "table_top",
                       {"table_top", "planes", "em_planes", "euclidean", "region_growing", "min_cut",
@@ -263,8 +263,8 @@ pipeline::StageDef SegmentStage() {
           "min_cut: what any point costs as background (as foreground: its horizontal distance "
           "to the seed / min_cut_radius)"),
       ParamSpec::DoubleList("min_cut_up").Items(3, 3).Optional().Doc(
-          "min_cut: the up axis [x, y, z] (unset: z); the background penalty grows with the "
-          "distance across it"),
+          "min_cut: the up axis [x, y, z] (unset: z); distances to the seed are measured across "
+          "it"),
       ParamSpec::Double("min_height", 0.01).Range(0, 1e6).Doc(
           "table_top: object points lie at least this high above the table (metres)"),
       ParamSpec::Double("max_height", 1.0).Range(0, 1e6).Doc(
