@@ -9,6 +9,7 @@
 
 #include "percept/cloud/segment.h"
 #include "percept/core/strings.h"
+#include "segment_internal.h"
 
 namespace percept::cloud {
 namespace {
@@ -43,10 +44,7 @@ StatusOr<EmPlanesResult> EmPlanes(const PointSet& points, const EmPlanesOptions&
                               std::to_string(options.min_inliers) + " points within " +
                               FormatNumber(options.ransac.distance) + " m");
   }
-  std::vector<int> idx;
-  for (int i = 0; i < static_cast<int>(points.size()); ++i) {
-    if (points.positions.col(i).allFinite()) idx.push_back(i);
-  }
+  const std::vector<int> idx = internal::FiniteIndices(points, {});
   const size_t n = idx.size();
   const size_t k = initial.size();
 

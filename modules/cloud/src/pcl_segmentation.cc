@@ -16,6 +16,7 @@
 #include "percept/cloud/kdtree.h"
 #include "percept/cloud/segment.h"
 #include "percept/core/strings.h"
+#include "segment_internal.h"
 
 namespace percept::cloud {
 
@@ -42,18 +43,7 @@ Status MinCutOptions::Check() const {
 StatusOr<MinCutResult> MinCutSegment(const PointSet& points, const MinCutOptions& options,
                                      const std::vector<int>& candidates) {
   PERCEPT_RETURN_IF_ERROR(options.Check());
-  std::vector<int> idx;
-  if (candidates.empty()) {
-    for (int i = 0; i < static_cast<int>(points.size()); ++i) {
-      if (points.positions.col(i).allFinite()) idx.push_back(i);
-    }
-  } else {
-    for (int i : candidates) {
-      if (i >= 0 && static_cast<size_t>(i) < points.size() && points.positions.col(i).allFinite()) {
-        idx.push_back(i);
-      }
-    }
-  }
+  const std::vector<int> idx = internal::FiniteIndices(points, candidates);
   if (idx.size() < static_cast<size_t>(options.k) + 1) {
     return FailedPrecondition("min-cut needs at least " + std::to_string(options.k + 1) +
                               " finite points, got " + std::to_string(idx.size()));

@@ -11,6 +11,7 @@
 
 #include "percept/cloud/kdtree.h"
 #include "percept/cloud/normals.h"
+#include "segment_internal.h"
 #include "percept/geometry/ransac.h"
 
 namespace percept::cloud {
@@ -25,22 +26,6 @@ std::string Num(double v) {
   s.erase(s.find_last_not_of('0') + 1);
   if (!s.empty() && s.back() == '.') s.pop_back();
   return s;
-}
-
-std::vector<int> FiniteIndices(const PointSet& points, const std::vector<int>& candidates) {
-  std::vector<int> out;
-  auto finite = [&](int i) { return points.positions.col(i).allFinite(); };
-  if (candidates.empty()) {
-    out.reserve(points.size());
-    for (int i = 0; i < static_cast<int>(points.size()); ++i) {
-      if (finite(i)) out.push_back(i);
-    }
-  } else {
-    for (int i : candidates) {
-      if (i >= 0 && static_cast<size_t>(i) < points.size() && finite(i)) out.push_back(i);
-    }
-  }
-  return out;
 }
 
 // RANSAC estimator over points[idx[k]]: 3-point planes, refit by least squares.
@@ -171,6 +156,28 @@ std::vector<int> LargePieces(const PointSet& points, const std::vector<int>& ind
 }
 
 }  // namespace
+
+namespace internal {
+
+std::vector<int> FiniteIndices(const PointSet& points, const std::vector<int>& candidates) {
+  std::vector<int> out;
+  auto finite = [&](int i) { return points.positions.col(i).allFinite(); };
+  if (candidates.empty()) {
+    out.reserve(points.size());
+    for (int i = 0; i < static_cast<int>(points.size()); ++i) {
+      if (finite(i)) out.push_back(i);
+    }
+  } else {
+    for (int i : candidates) {
+      if (i >= 0 && static_cast<size_t>(i) < points.size() && finite(i)) out.push_back(i);
+    }
+  }
+  return out;
+}
+
+}  // namespace internal
+
+using internal::FiniteIndices;
 
 StatusOr<Plane> FitPlane(const Eigen::Matrix3Xd& points, const std::vector<int>& indices,
                          double* rms) {

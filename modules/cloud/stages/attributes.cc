@@ -1,9 +1,9 @@
 // attributes: principal curvatures k1 >= k2, Gaussian K = k1 k2 and mean
 // H = (k1 + k2) / 2 per point (the cloud module's quadric fit), written as
 // extra PLY properties.
-#include <algorithm>
 #include <cmath>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <spdlog/spdlog.h>
@@ -12,6 +12,7 @@
 #include "percept/cloud/normals.h"
 #include "percept/core/atomic_file.h"
 #include "percept/core/ply.h"
+#include "percept/core/statistics.h"
 
 namespace percept::stages {
 namespace {
@@ -21,14 +22,12 @@ using pipeline::ParamSpec;
 
 // The median of the finite values (NaN when there are none).
 double FiniteMedian(const Eigen::VectorXf& v, bool absolute) {
-  std::vector<float> f;
+  std::vector<double> f;
   f.reserve(static_cast<size_t>(v.size()));
   for (Eigen::Index i = 0; i < v.size(); ++i) {
     if (std::isfinite(v(i))) f.push_back(absolute ? std::abs(v(i)) : v(i));
   }
-  if (f.empty()) return std::nan("");
-  std::nth_element(f.begin(), f.begin() + static_cast<std::ptrdiff_t>(f.size() / 2), f.end());
-  return f[f.size() / 2];
+  return f.empty() ? std::nan("") : Median(std::move(f));
 }
 
 Status Run(pipeline::StageContext& ctx) {
@@ -37,9 +36,7 @@ Status Run(pipeline::StageContext& ctx) {
   cloud::NormalOptions options;
   options.k = static_cast<int>(p["k"]);
   options.radius = p["radius"];
-  if (p.contains("viewpoint") && p["viewpoint"].is_array()) {
-    options.viewpoint = Eigen::Vector3d(p["viewpoint"][0], p["viewpoint"][1], p["viewpoint"][2]);
-  }
+  if (p.contains("viewpoint") && p["viewpoint"].is_array()) options.viewpoint = Vec3(p["viewpoint"]);
   options.threads = ctx.threads();
   PERCEPT_RETURN_IF_ERROR(options.Check());
   const bool had_normals = points.HasNormals();
@@ -69,12 +66,13 @@ Status Run(pipeline::StageContext& ctx) {
   AddCloudMetrics(points, &m);
   m["normals_estimated"] = !had_normals;
   m["curvature_undefined"] = undefined;
-  m["median_k1"] = FiniteMedian(c.k1, false);
-  m["median_k2"] = FiniteMedian(c.k2, false);
+  const double k1 = FiniteMedian(c.k1, false), k2 = FiniteMedian(c.k2, false);
+  m["median_k1"] = k1;
+  m["median_k2"] = k2;
   m["median_abs_gaussian"] = FiniteMedian(c.gaussian, true);
   m["median_mean"] = FiniteMedian(c.mean, false);
   spdlog::info("attributes: {} points, {} without a defined curvature; median k1 {:.4g}, k2 {:.4g} 1/m",
-               points.size(), undefined, FiniteMedian(c.k1, false), FiniteMedian(c.k2, false));
+               points.size(), undefined, k1, k2);
   return WriteCloudOutput(ctx, points);
 }
 

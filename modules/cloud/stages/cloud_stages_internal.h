@@ -28,6 +28,8 @@ Status WriteCloudOutput(pipeline::StageContext& ctx, const PointSet& points,
 PointSet TransformedCloud(const PointSet& points, const Eigen::Matrix4d& t);
 // Estimates normals (20 neighbours) when `points` has none.
 Status EnsureNormals(PointSet* points, int threads);
+// A parameter [x, y, z] as a vector.
+Eigen::Vector3d Vec3(const nlohmann::json& v);
 // Point count and world bounding box, for metrics.
 void AddCloudMetrics(const PointSet& points, nlohmann::json* metrics);
 

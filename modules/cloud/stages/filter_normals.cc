@@ -13,7 +13,6 @@ namespace {
 using nlohmann::json;
 using pipeline::ParamSpec;
 
-Eigen::Vector3d Vec3(const json& v) { return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()}; }
 
 Status RunFilter(pipeline::StageContext& ctx) {
   const json& p = ctx.params();

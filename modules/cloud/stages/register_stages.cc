@@ -30,6 +30,10 @@ PointSet TransformedCloud(const PointSet& points, const Eigen::Matrix4d& t) {
   return out;
 }
 
+Eigen::Vector3d Vec3(const nlohmann::json& v) {
+  return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
+}
+
 Status EnsureNormals(PointSet* points, int threads) {
   if (points->HasNormals()) return Status::Ok();
   cloud::NormalOptions options;

@@ -68,7 +68,7 @@ Status Run(pipeline::StageContext& ctx) {
     o.min_height = p["min_height"];
     o.max_height = p["max_height"];
     if (p.contains("viewpoint") && p["viewpoint"].is_array()) {
-      o.viewpoint = Eigen::Vector3d(p["viewpoint"][0], p["viewpoint"][1], p["viewpoint"][2]);
+      o.viewpoint = Vec3(p["viewpoint"]);
     }
     o.inside_table_only = p["inside_table_only"];
     PERCEPT_ASSIGN_OR_RETURN(cloud::Segmentation seg, cloud::TableTop(points, o));
@@ -134,9 +134,9 @@ Status Run(pipeline::StageContext& ctx) {
     m["mean_log_likelihood"] = fit.mean_log_likelihood;
   } else if (method == "min_cut") {
     cloud::MinCutOptions mc;
-    mc.seed = Eigen::Vector3d(p["min_cut_seed"][0], p["min_cut_seed"][1], p["min_cut_seed"][2]);
+    mc.seed = Vec3(p["min_cut_seed"]);
     if (p.contains("min_cut_up") && p["min_cut_up"].is_array()) {
-      mc.up = Eigen::Vector3d(p["min_cut_up"][0], p["min_cut_up"][1], p["min_cut_up"][2]);
+      mc.up = Vec3(p["min_cut_up"]);
     }
     mc.radius = p["min_cut_radius"];
     mc.sigma = p["min_cut_sigma"];
