@@ -341,8 +341,8 @@ int main(int argc, char** argv) {
   percept::app::SegmentArgs segment_args;
   auto* segment = app.add_subcommand(
       "segment",
-      "segment a cloud: table top (plane + objects), RANSAC planes, clusters, smooth regions or "
-      "airborne ground");
+      "segment a cloud: table top (plane + objects), RANSAC or EM planes, clusters, smooth regions, "
+      "the object around a seed (min-cut) or airborne ground");
   segment->add_option("--cloud", segment_args.cloud, "the cloud file")->required();
   segment->add_option("--out", segment_args.out,
                       "folder for labelled.ply, segment_NNN.ply and segments.json")
