@@ -33,12 +33,7 @@ double FiniteMedian(const Eigen::VectorXf& v, bool absolute) {
 Status Run(pipeline::StageContext& ctx) {
   const json& p = ctx.params();
   PERCEPT_ASSIGN_OR_RETURN(PointSet points, ReadCloudInput(ctx, "cloud"));
-  cloud::NormalOptions options;
-  options.k = static_cast<int>(p["k"]);
-  options.radius = p["radius"];
-  if (p.contains("viewpoint") && p["viewpoint"].is_array()) options.viewpoint = Vec3(p["viewpoint"]);
-  options.threads = ctx.threads();
-  PERCEPT_RETURN_IF_ERROR(options.Check());
+  PERCEPT_ASSIGN_OR_RETURN(const cloud::NormalOptions options, NormalOptionsFromParams(ctx));
   const bool had_normals = points.HasNormals();
   if (!had_normals) PERCEPT_RETURN_IF_ERROR(cloud::EstimateNormals(&points, options));
   PERCEPT_ASSIGN_OR_RETURN(cloud::Curvatures c, cloud::PrincipalCurvatures(points, options));

@@ -4,6 +4,7 @@
 
 #include <string>
 
+#include "percept/cloud/normals.h"
 #include "percept/core/point_set.h"
 #include "percept/pipeline/stage.h"
 
@@ -30,6 +31,9 @@ PointSet TransformedCloud(const PointSet& points, const Eigen::Matrix4d& t);
 Status EnsureNormals(PointSet* points, int threads);
 // A parameter [x, y, z] as a vector.
 Eigen::Vector3d Vec3(const nlohmann::json& v);
+// The neighbourhood parameters k, radius and viewpoint (optional) of the
+// running stage, with its thread count, checked.
+StatusOr<cloud::NormalOptions> NormalOptionsFromParams(const pipeline::StageContext& ctx);
 // Point count and world bounding box, for metrics.
 void AddCloudMetrics(const PointSet& points, nlohmann::json* metrics);
 

@@ -83,14 +83,8 @@ std::vector<std::pair<std::string, std::string>> ValidateFilter(const json& p) {
 }
 
 Status RunNormals(pipeline::StageContext& ctx) {
-  const json& p = ctx.params();
   PERCEPT_ASSIGN_OR_RETURN(PointSet points, ReadCloudInput(ctx, "cloud"));
-  cloud::NormalOptions options;
-  options.k = static_cast<int>(p["k"]);
-  options.radius = p["radius"];
-  if (p.contains("viewpoint") && p["viewpoint"].is_array()) options.viewpoint = Vec3(p["viewpoint"]);
-  options.threads = ctx.threads();
-  PERCEPT_RETURN_IF_ERROR(options.Check());
+  PERCEPT_ASSIGN_OR_RETURN(const cloud::NormalOptions options, NormalOptionsFromParams(ctx));
   Eigen::VectorXf variation;
   PERCEPT_RETURN_IF_ERROR(cloud::EstimateNormals(&points, options, &variation));
   size_t invalid = 0;

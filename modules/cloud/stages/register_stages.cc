@@ -34,6 +34,17 @@ Eigen::Vector3d Vec3(const nlohmann::json& v) {
   return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
 }
 
+StatusOr<cloud::NormalOptions> NormalOptionsFromParams(const pipeline::StageContext& ctx) {
+  const nlohmann::json& p = ctx.params();
+  cloud::NormalOptions options;
+  options.k = static_cast<int>(p["k"]);
+  options.radius = p["radius"];
+  if (p.contains("viewpoint") && p["viewpoint"].is_array()) options.viewpoint = Vec3(p["viewpoint"]);
+  options.threads = ctx.threads();
+  PERCEPT_RETURN_IF_ERROR(options.Check());
+  return options;
+}
+
 Status EnsureNormals(PointSet* points, int threads) {
   if (points->HasNormals()) return Status::Ok();
   cloud::NormalOptions options;
