@@ -144,7 +144,13 @@ void PrintSfmSummary(const percept::pipeline::RunReport& report) {
     std::cout << "evaluate: " << m.value("matched_images", 0) << " of "
               << m.value("ground_truth_images", 0) << " ground-truth cameras matched; median centre error "
               << m["center_error"].value("median", 0.0) << ", median rotation error "
-              << Fixed(m["rotation_error_deg"].value("median", 0.0), 4) << " deg\n";
+              << Fixed(m["rotation_error_deg"].value("median", 0.0), 4) << " deg";
+    if (m.contains("shared_rotation_deg") && m.contains("relative_rotation_error_deg")) {
+      std::cout << " (shared by all cameras " << Fixed(m.value("shared_rotation_deg", 0.0), 4)
+                << " deg; relative rotations between cameras, median error "
+                << Fixed(m["relative_rotation_error_deg"].value("median", 0.0), 4) << " deg)";
+    }
+    std::cout << "\n";
   }
 }
 

@@ -47,7 +47,8 @@ elapsed() { awk '/Elapsed \(wall clock\)/ {n=split($NF,a,":"); s=0; for(i=1;i<=n
 ratio() { echo "scale=8; $1 / $2" | bc -l; }
 
 # Prints "images_registered images_total points mean_track_length mean_reprojection_error_px
-# center_error_median rotation_error_deg_median" from a report.json (- where absent). For
+# center_error_median rotation_error_deg_median shared_rotation_deg relative_rotation_error_median"
+# from a report.json (- where absent). For
 # percept reconstruct the model figures come from the sfm stage (reprojection error after the
 # final bundle_adjustment stage), for an imported model from import_model.
 model_figures() {
@@ -70,8 +71,10 @@ else:
 ev = st.get("evaluate")
 out["cerr"] = "%.2f" % (1000 * ev["center_error"]["median"]) if ev else "-"
 out["rerr"] = "%.3f" % ev["rotation_error_deg"]["median"] if ev else "-"
+out["shared"] = "%.3f" % ev["shared_rotation_deg"] if ev else "-"
+out["rel"] = "%.3f" % ev["relative_rotation_error_deg"]["median"] if ev else "-"
 print(out["reg"], out["total"], out["points"], "%.2f" % out["track"], "%.3f" % out["reproj"],
-      out["cerr"], out["rerr"])
+      out["cerr"], out["rerr"], out["shared"], out["rel"])
 PY
 }
 
@@ -98,7 +101,7 @@ for entry in "${DATASETS[@]}"; do
   fi
   p_time=$(elapsed "$TMP/p.time"); p_mem_time=$(peak_mb "$TMP/p.time")
   p_mem=$(percept_peak_mb "$ws/report.json" "$p_mem_time")
-  read -r p_reg p_total p_pts p_track p_reproj p_cerr p_rerr < <(model_figures "$ws/report.json")
+  read -r p_reg p_total p_pts p_track p_reproj p_cerr p_rerr p_shared p_rel < <(model_figures "$ws/report.json")
   p_stages=$(python3 -c "import json,sys; r=json.load(open(sys.argv[1])); print(' '.join('%s=%.1fs' % (s['id'], s['wall_s']) for s in r['stages']))" "$ws/report.json")
 
   # COLMAP
@@ -133,16 +136,18 @@ for entry in "${DATASETS[@]}"; do
   } > "$TMP/$name-colmap-eval.yaml"
   "$PERCEPT" --log-level warn run "$TMP/$name-colmap-eval.yaml" --workspace "$TMP/$name-colmap-eval" \
     --threads "$THREADS" --force > /dev/null
-  read -r c_reg _ c_pts c_track c_reproj c_cerr c_rerr < <(model_figures "$TMP/$name-colmap-eval/report.json")
+  read -r c_reg _ c_pts c_track c_reproj c_cerr c_rerr c_shared c_rel < <(model_figures "$TMP/$name-colmap-eval/report.json")
   [ "$name" = herz-jesus-p8 ] && ba_model="$best"
 
   printf '%s: percept %.1f s, peak %s MB (time -v: %s), %s/%s images, %s points, reproj %s px, track %s' \
     "$name" "$p_time" "$p_mem" "$p_mem_time" "$p_reg" "$p_total" "$p_pts" "$p_reproj" "$p_track"
-  [ "$gt" = "-" ] || printf ', median centre error %s mm, rotation %s deg' "$p_cerr" "$p_rerr"
+  [ "$gt" = "-" ] || printf ', median centre error %s mm, rotation %s deg (shared %s, relative %s)' \
+    "$p_cerr" "$p_rerr" "$p_shared" "$p_rel"
   printf '  [%s]\n' "$p_stages"
   printf '%s: colmap  %.1f s, peak %s MB, %s/%s images, %s points, reproj %s px, track %s' \
     "$name" "$c_time" "$c_mem" "$c_reg" "$p_total" "$c_pts" "$c_reproj" "$c_track"
-  [ "$gt" = "-" ] || printf ', median centre error %s mm, rotation %s deg' "$c_cerr" "$c_rerr"
+  [ "$gt" = "-" ] || printf ', median centre error %s mm, rotation %s deg (shared %s, relative %s)' \
+    "$c_cerr" "$c_rerr" "$c_shared" "$c_rel"
   printf '  [%s model(s), took %s]\n' "$models" "$(basename "$best")"
   printf '%s: time ratio percept/colmap %.2f, memory ratio %.2f\n' \
     "$name" "$(ratio "$p_time" "$c_time")" "$(ratio "$p_mem" "$c_mem")"

@@ -126,6 +126,38 @@ TEST(EvaluateCamerasTest, RecoversTheAlignmentAndFlagsABadCamera) {
   EXPECT_NEAR(eval->rotation_error.mean, 30.0 / 9.0, 1e-6);
   EXPECT_LT(eval->center_error.median, 1e-9);
   EXPECT_LT(eval->rotation_error.median, 1e-6);
+  // Relative rotations: the 8 pairs with camera 3 (of 36) are 30 degrees off.
+  EXPECT_NEAR(eval->relative_rotation_error.max, 30.0, 1e-6);
+  EXPECT_NEAR(eval->relative_rotation_error.mean, 30.0 * 8.0 / 36.0, 1e-6);
+  EXPECT_LT(eval->relative_rotation_error.median, 1e-6);
+  // The chordal mean of one 30-degree and eight identity rotations is
+  // atan(sin 30 / (8 + cos 30)) = 3.23 degrees from the identity.
+  EXPECT_NEAR(eval->shared_rotation_deg,
+              std::atan(0.5 / (8.0 + std::sqrt(3.0) / 2.0)) * 180.0 / M_PI, 1e-6);
+}
+
+// Every camera turned by the same 0.5 degrees about the world x axis (in the
+// world frame, about its own centre), the centres exact: the centre alignment
+// is exact, so every camera is 0.5 degrees off, all of it shared, and the
+// relative rotations are exact.
+TEST(EvaluateCamerasTest, SeparatesASharedRotationFromErrorsBetweenCameras) {
+  const std::vector<NamedPose> gt = CircleOfCameras();
+  const Eigen::Quaterniond shared(
+      Eigen::AngleAxisd(0.5 * M_PI / 180.0, Eigen::Vector3d::UnitX()));
+  std::vector<NamedPose> est;
+  for (const NamedPose& p : gt) {
+    const Eigen::Vector3d centre = p.cam_from_world.Center();
+    const Eigen::Quaterniond r = p.cam_from_world.rotation * shared;
+    est.push_back({p.name, Rigid3(r, -(r * centre))});
+  }
+  const StatusOr<CameraEvaluation> eval =
+      EvaluateCameras(est, gt, CameraEvaluationOptions());
+  ASSERT_TRUE(eval.ok()) << eval.status().message();
+  EXPECT_LT(eval->center_error.max, 1e-9);
+  EXPECT_NEAR(eval->rotation_error.median, 0.5, 1e-6);
+  EXPECT_NEAR(eval->rotation_error.max, 0.5, 1e-6);
+  EXPECT_NEAR(eval->shared_rotation_deg, 0.5, 1e-6);
+  EXPECT_LT(eval->relative_rotation_error.max, 1e-6);
 }
 
 TEST(EvaluateCamerasTest, ExplicitThresholdIsUsed) {

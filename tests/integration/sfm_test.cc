@@ -72,14 +72,16 @@ TEST(SfmTest, DefaultConfigReconstructsTheEmbeddedHerzJesu) {
   const double centre = ev["center_error"]["median"], rot = ev["rotation_error_deg"]["median"];
   std::cout << "[ measured ] embedded Herz-Jesu (1536x1024): median centre error "
             << centre * 1000 << " mm, rotation " << rot << " deg\n";
-  // Measured 2026-12-13: 4.5 mm and 0.112 deg at half resolution.
-  EXPECT_LT(centre, 0.006);
-  EXPECT_LT(rot, 0.15);
+  // Measured 2026-12-13: 4.5 mm and 0.112 deg at half resolution; 2026-12-23
+  // (features counted as COLMAP counts them): 2.62 mm and 0.058 deg.
+  EXPECT_LT(centre, 0.004);
+  EXPECT_LT(rot, 0.1);
 }
 
 struct Evaluation {
   int registered = 0;
   double centre = 1e9, rotation = 1e9;
+  double shared_rotation = 1e9, relative_rotation = 1e9;  // degrees
 };
 
 Evaluation Reconstruct(const std::string& tag, const std::vector<std::string>& extra) {
@@ -96,8 +98,11 @@ Evaluation Reconstruct(const std::string& tag, const std::vector<std::string>& e
   const json ev = ReadJson(ws + "/evaluate/evaluation.json");
   e.centre = ev["center_error"]["median"];
   e.rotation = ev["rotation_error_deg"]["median"];
+  e.shared_rotation = ev["shared_rotation_deg"];
+  e.relative_rotation = ev["relative_rotation_error_deg"]["median"];
   std::cout << "[ measured ] " << tag << ": " << e.registered << " registered, median centre "
-            << e.centre * 1000 << " mm, rotation " << e.rotation << " deg\n";
+            << e.centre * 1000 << " mm, rotation " << e.rotation << " deg (shared "
+            << e.shared_rotation << ", relative " << e.relative_rotation << ")\n";
   return e;
 }
 
@@ -108,12 +113,14 @@ TEST(SfmTest, HerzJesuFullResolutionWithKnownIntrinsics) {
       "herz_k", {"--images", data + "/images", "--intrinsics", "2759.48,2764.16,1520.69,1006.81",
                  "--single-camera", "--ground-truth", data + "/gt_dense_cameras"});
   EXPECT_EQ(e.registered, 8);
-  // Measured 2026-12-13 (RootSIFT, 8192 per image): 3.47 mm and 0.088 deg.
-  // COLMAP 3.8 here: 3.58 mm and 0.12 deg. The goal is 3 mm and
-  // 0.1 deg: the rotation meets it, the centre error does not yet, so the
-  // margins guard what we have (about 30% above the measurement).
-  EXPECT_LE(e.centre, 0.0045);
+  // Measured 2026-12-23: 2.87 mm and 0.108 deg, of which 0.106 deg is one
+  // rotation shared by all cameras; the relative rotations are within a median
+  // 0.026 deg. COLMAP 3.8's shared model of these images: 2.92 mm and 0.099 deg,
+  // shared 0.102, relative 0.024. The goal is 3 mm and 0.1 deg; the
+  // margins guard what we have.
+  EXPECT_LE(e.centre, 0.0038);
   EXPECT_LE(e.rotation, 0.12);
+  EXPECT_LE(e.relative_rotation, 0.04);
 }
 
 TEST(SfmTest, HerzJesuFullResolutionWithThePriorFocalLength) {

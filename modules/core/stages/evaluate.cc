@@ -1,6 +1,7 @@
 // evaluate: a reconstruction's cameras against ground truth (Strecha .camera
 // files, a COLMAP model or Middlebury *_par.txt), after a robust similarity
-// alignment. Reports camera-centre and rotation errors.
+// alignment. Reports camera-centre and rotation errors, the part of the
+// rotation errors all cameras share, and the gauge-free relative rotation errors.
 #include <filesystem>
 
 #include <spdlog/spdlog.h>
@@ -72,6 +73,10 @@ Status Run(pipeline::StageContext& ctx) {
   j["rotation_error_deg"] = {{"median", ev.rotation_error.median},
                              {"mean", ev.rotation_error.mean},
                              {"max", ev.rotation_error.max}};
+  j["relative_rotation_error_deg"] = {{"median", ev.relative_rotation_error.median},
+                                      {"mean", ev.relative_rotation_error.mean},
+                                      {"max", ev.relative_rotation_error.max}};
+  j["shared_rotation_deg"] = ev.shared_rotation_deg;
   j["scale"] = ev.gt_from_estimated.scale;
   j["missing"] = ev.missing;
   j["images"] = json::array();
@@ -87,9 +92,11 @@ Status Run(pipeline::StageContext& ctx) {
   m.erase("images");
   ctx.metrics() = m;
   spdlog::info("evaluate: {}/{} images matched, centre error median {:.4g} max {:.4g}, "
-               "rotation error median {:.3g} deg",
+               "rotation error median {:.3g} deg (shared by all cameras {:.3g} deg; "
+               "relative rotation error median {:.3g} deg)",
                ev.num_matched, ev.num_ground_truth, ev.center_error.median, ev.center_error.max,
-               ev.rotation_error.median);
+               ev.rotation_error.median, ev.shared_rotation_deg,
+               ev.relative_rotation_error.median);
   return Status::Ok();
 }
 
@@ -99,7 +106,7 @@ pipeline::StageDef EvaluateStage() {
   pipeline::StageDef def;
   def.type = "evaluate";
   def.module = "core";
-  def.version = 1;
+  def.version = 2;  // 2: relative and shared rotation errors
   def.summary = "Compares the cameras to ground truth after a robust similarity alignment";
   def.params = {
       ParamSpec::Path("ground_truth", pipeline::PathKind::kExistingPath)

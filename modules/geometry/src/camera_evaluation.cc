@@ -125,10 +125,7 @@ Status ToRotation(const Eigen::Matrix3d& r, const std::string& path, int line,
                        FormatNumber(kRotationTolerance) +
                        "), det(R) = " + FormatNumber(det) + " (expected +1)");
   }
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(
-      r, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  const Eigen::Matrix3d nearest = svd.matrixU() * svd.matrixV().transpose();
-  *q = Eigen::Quaterniond(nearest).normalized();
+  *q = Eigen::Quaterniond(NearestRotation(r)).normalized();
   return Status::Ok();
 }
 
@@ -539,6 +536,7 @@ StatusOr<CameraEvaluation> EvaluateCameras(
   eval.gt_from_estimated = alignment->sim3;
 
   std::vector<double> center_errors, rotation_errors;
+  Eigen::Matrix3d world_error_sum = Eigen::Matrix3d::Zero();
   for (size_t i = 0; i < matches.size(); ++i) {
     const NamedPose& gt = ground_truth[matches[i].first];
     const NamedPose& est = estimated[matches[i].second];
@@ -550,6 +548,8 @@ StatusOr<CameraEvaluation> EvaluateCameras(
         eval.gt_from_estimated.TransformPose(est.cam_from_world);
     image.rotation_error_deg = RotationAngleDeg(gt.cam_from_world.rotation *
                                                 aligned.rotation.conjugate());
+    world_error_sum += (gt.cam_from_world.rotation.conjugate() * aligned.rotation)
+                           .toRotationMatrix();
     image.inlier = image.center_error <= threshold;
     eval.num_inliers += image.inlier ? 1 : 0;
     center_errors.push_back(image.center_error);
@@ -558,6 +558,23 @@ StatusOr<CameraEvaluation> EvaluateCameras(
   }
   eval.center_error = Stats(center_errors);
   eval.rotation_error = Stats(rotation_errors);
+  eval.shared_rotation_deg =
+      RotationAngleDeg(Eigen::Quaterniond(NearestRotation(world_error_sum)));
+
+  std::vector<double> relative_errors;
+  for (size_t i = 0; i < matches.size(); ++i) {
+    for (size_t j = i + 1; j < matches.size(); ++j) {
+      const auto relative = [&](const NamedPose& a, const NamedPose& b) {
+        return a.cam_from_world.rotation * b.cam_from_world.rotation.conjugate();
+      };
+      const Eigen::Quaterniond est = relative(estimated[matches[i].second],
+                                              estimated[matches[j].second]);
+      const Eigen::Quaterniond gt = relative(ground_truth[matches[i].first],
+                                             ground_truth[matches[j].first]);
+      relative_errors.push_back(RotationAngleDeg(gt * est.conjugate()));
+    }
+  }
+  eval.relative_rotation_error = Stats(relative_errors);
   return eval;
 }
 

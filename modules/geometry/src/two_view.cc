@@ -704,14 +704,7 @@ Eigen::Quaterniond RotationFromBearings(const Points2D& x1n,
         Eigen::Vector3d(x2n[i].x(), x2n[i].y(), 1.0).normalized();
     M += f2 * f1.transpose();
   }
-  const Eigen::JacobiSVD<Eigen::Matrix3d> svd(
-      M, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  Eigen::Vector3d d(1.0, 1.0, 1.0);
-  if ((svd.matrixU() * svd.matrixV().transpose()).determinant() < 0.0)
-    d(2) = -1.0;
-  const Eigen::Matrix3d R =
-      svd.matrixU() * d.asDiagonal() * svd.matrixV().transpose();
-  return Eigen::Quaterniond(R).normalized();
+  return Eigen::Quaterniond(NearestRotation(M)).normalized();
 }
 
 std::string FormatDouble(double v, int precision = 3) {

@@ -68,4 +68,9 @@ struct Sim3 {
 // Angle of a rotation in degrees, in [0, 180].
 double RotationAngleDeg(const Eigen::Quaterniond& q);
 
+// The rotation nearest to `m` in the Frobenius norm (U·diag(1, 1, ±1)·Vᵀ of
+// its SVD, the sign making the determinant +1): orthogonal Procrustes, the
+// chordal mean of a sum of rotations.
+Eigen::Matrix3d NearestRotation(const Eigen::Matrix3d& m);
+
 }  // namespace percept

@@ -55,6 +55,15 @@ struct CameraEvaluation {
   Sim3 gt_from_estimated;
   ErrorStats center_error;    // over all matched images
   ErrorStats rotation_error;  // degrees, over all matched images
+  // Gauge-free: over all pairs of matched images, the angle between the
+  // estimated and the ground-truth relative rotation (no alignment involved).
+  ErrorStats relative_rotation_error;
+  // The part of the rotation errors all cameras share: the angle of the
+  // chordal mean of the world-frame error rotations (R_gt^T R_aligned). When
+  // it is close to rotation_error.median, the errors are one common rotation
+  // the centre alignment did not fix (nearly collinear centres leave the
+  // rotation about their line poorly determined), not errors between cameras.
+  double shared_rotation_deg = 0.0;
   std::vector<ImageEvaluation> images;
   std::vector<std::string> missing;  // in ground truth, not estimated
 };
