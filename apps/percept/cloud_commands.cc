@@ -12,13 +12,76 @@
 #include "percept/core/atomic_file.h"
 #include "percept/core/strings.h"
 #include "command_util.h"
+#include "map_commands.h"
 
 namespace percept::app {
 
 namespace fs = std::filesystem;
 
+namespace {
+
+// `percept align --scans`: the map command's scan_graph with object-scan
+// settings and no map.
+MapArgs ScanAlignment(const AlignArgs& args) {
+  MapArgs m;
+  m.scans = args.scans;
+  m.poses = args.poses;
+  m.out = args.out;
+  m.ground_truth = args.ground_truth;
+  m.units = args.units;
+  m.workspace = args.workspace;
+  m.object_scans = true;
+  // Without poses nothing else can start the matches.
+  m.sequential_global = args.poses.empty();
+  m.voxel = args.voxel;
+  m.max_distance = args.max_distance;
+  m.max_iterations = args.max_iterations;
+  m.min_fitness = args.min_fitness_given ? args.min_fitness : -1;
+  m.command = "percept align";
+  return m;
+}
+
+std::string ScanAlignmentConfigYaml(const AlignArgs& args, std::string* error) {
+  if (!args.source.empty() || !args.target.empty()) {
+    *error = "give either --source and --target (two clouds) or --scans (a folder of scans)";
+    return "";
+  }
+  if (args.init != "identity" && args.init != "global") {
+    *error = "--init " + args.init +
+             ": with --scans, expected global (the default without --poses) or identity (start "
+             "from --poses)";
+    return "";
+  }
+  if (args.init == "global" && !args.poses.empty()) {
+    *error = "--init global starts every pair from a global registration and would ignore "
+             "--poses; give one of them";
+    return "";
+  }
+  if (args.method != "point_to_plane" || args.kernel != "none") {
+    *error = "--scans aligns by point-to-plane ICP without a kernel (the pose graph is the robust "
+             "part); --method and --kernel are for two clouds";
+    return "";
+  }
+  if (!args.aligned_out.empty()) {
+    *error = "--aligned-out is for two clouds; with --scans, --out receives merged.ply";
+    return "";
+  }
+  return MapConfigYaml(ScanAlignment(args), error);
+}
+
+}  // namespace
+
 std::string AlignConfigYaml(const AlignArgs& args, std::string* error) {
   std::error_code ec;
+  if (!args.scans.empty()) return ScanAlignmentConfigYaml(args, error);
+  if (!args.poses.empty() || !args.ground_truth.empty() || args.voxel > 0) {
+    *error = "--poses, --ground-truth and --voxel go with --scans (a folder of scans)";
+    return "";
+  }
+  if (args.source.empty() || args.target.empty()) {
+    *error = "give --source and --target (two clouds), or --scans (a folder of scans)";
+    return "";
+  }
   *error = MissingFile({{"--source", args.source}, {"--target", args.target}});
   if (!error->empty()) return "";
   std::ostringstream reg;
@@ -49,6 +112,7 @@ std::string AlignConfigYaml(const AlignArgs& args, std::string* error) {
 }
 
 int FinishAlign(const AlignArgs& args, const pipeline::RunReport& report) {
+  if (!args.scans.empty()) return FinishMap(ScanAlignment(args), report);
   const pipeline::StageRecord* reg = FindStage(report, "register", "percept align");
   if (reg == nullptr) return 1;
   const std::string transform_path = OutputPath(report, *reg, "transform");

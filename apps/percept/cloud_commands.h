@@ -16,6 +16,12 @@ namespace percept::app {
 
 struct AlignArgs {
   std::string source, target;   // cloud or mesh files
+  // Or several scans (--scans DIR): sequential pairs, loop closures between
+  // every overlapping pair, then the pose graph (the maps module's
+  // scan_graph); --out is then a folder. --poses (optional) are a start.
+  std::string scans, poses, ground_truth;
+  double voxel = 0;             // --scans: matching voxel in metres; 0: automatic
+  bool min_fitness_given = false;
   std::string init = "identity";  // identity, global, or a 4x4 text file
   std::string method = "point_to_plane";
   double max_distance = 0;      // 0: automatic (see the register stage)

@@ -320,10 +320,21 @@ int main(int argc, char** argv) {
   percept::app::AlignArgs align_args;
   auto* align = app.add_subcommand(
       "align", "register a source cloud onto a target (global and/or ICP); writes the 4x4");
-  align->add_option("--source", align_args.source, "the cloud (or mesh) to move")->required();
-  align->add_option("--target", align_args.target, "the cloud that stays fixed")->required();
+  align->add_option("--source", align_args.source, "the cloud (or mesh) to move");
+  align->add_option("--target", align_args.target, "the cloud that stays fixed");
+  align->add_option("--scans", align_args.scans,
+                    "instead of --source/--target: a folder of scans to align together "
+                    "(sequential pairs, loop closures, pose graph); --out is then a folder");
+  align->add_option("--poses", align_args.poses,
+                    "with --scans: a start for each scan, `name tx ty tz qx qy qz qw` per line");
+  align->add_option("--ground-truth", align_args.ground_truth,
+                    "with --scans: true poses (same format); reports the ATE");
+  align->add_option("--voxel", align_args.voxel,
+                    "with --scans: matching voxel in metres (0: 1/100 of the median scan extent)")
+      ->check(CLI::NonNegativeNumber);
   align->add_option("--init", align_args.init,
-                    "identity, global (FPFH + RANSAC), or a 4x4 row-major matrix file");
+                    "identity, global (FPFH + RANSAC), or a 4x4 row-major matrix file; with "
+                    "--scans, global unless --poses is given");
   align->add_option("--method", align_args.method, "ICP variant")
       ->check(CLI::IsMember({"point_to_plane", "point_to_point", "gicp"}));
   align->add_option("--max-distance", align_args.max_distance,
@@ -334,11 +345,15 @@ int main(int argc, char** argv) {
   align->add_option("--max-iterations", align_args.max_iterations, "ICP iteration cap")
       ->check(CLI::PositiveNumber);
   align->add_option("--min-fitness", align_args.min_fitness,
-                    "fail when the inlier fraction is below this")
-      ->check(CLI::Range(0.0, 1.0));
+                    "fail when the inlier fraction is below this (--scans: refuse such pairs; "
+                    "default 0.3 there)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->each([&](const std::string&) { align_args.min_fitness_given = true; });
   align->add_option("--units", align_args.units, "units of both files")
       ->check(CLI::IsMember({"m", "cm", "mm"}));
-  align->add_option("--out", align_args.out, "write the 4x4 source -> target matrix here")
+  align->add_option("--out", align_args.out,
+                    "write the 4x4 source -> target matrix here (with --scans: a folder for "
+                    "poses.txt, graph.g2o, merged.ply, scans.json)")
       ->required();
   align->add_option("--aligned-out", align_args.aligned_out,
                     "write the moved source here (.ply, .pcd or .xyz)");
@@ -631,8 +646,16 @@ int main(int argc, char** argv) {
         ws = temporary_workspace = tmpl;
       }
       overrides.workspace = std::filesystem::absolute(ws).lexically_normal().string();
-      loaded = percept::pipeline::LoadConfigFromString(
-          yaml, *overrides.workspace + "/" + name + ".yaml", registry, overrides);
+      // Saved beside the run, as its first line says, for `percept run`.
+      const std::string saved = *overrides.workspace + "/" + name + ".yaml";
+      std::error_code ec;
+      std::filesystem::create_directories(*overrides.workspace, ec);
+      const percept::Status written = percept::WriteFileAtomic(saved, yaml);
+      if (!written.ok()) {
+        std::cerr << "percept " << name << ": " << written.message() << "\n";
+        return 1;
+      }
+      loaded = percept::pipeline::LoadConfigFromString(yaml, saved, registry, overrides);
     } else if (app.got_subcommand("reconstruct")) {
       // The generated pipeline, saved in the workspace for `percept run`.
       std::string error;

@@ -194,6 +194,90 @@ TEST(AlignCli, BunnyGlobalThenIcpFromIdentity) {
   EXPECT_LT(TranslationM(t, truth), 0.002) << r.out;
 }
 
+// Several scans with no pose (`--scans`): the six bunny scans around the
+// vertical, each matched to the one before from a global registration,
+// loop closures between every overlapping pair, the pose graph with bun000
+// fixed. poses.txt against bun.conf relative to bun000.
+TEST(AlignCli, ScansWithoutPosesAlignTheBunnyRing) {
+  const std::string bunny = kShared + "/3d/bunny";
+  if (!fs::exists(bunny + "/bun045.ply")) GTEST_SKIP() << "no " << bunny << " (shared dataset absent)";
+  const auto poses = BunnyPoses();
+  const std::string dir = FreshDir("scans");
+  const std::vector<std::string> names = {"bun000", "bun045", "bun090", "bun180", "bun270", "bun315"};
+  fs::create_directories(dir + "/scans");
+  for (const std::string& n : names) fs::create_symlink(bunny + "/" + n + ".ply", dir + "/scans/" + n + ".ply");
+  const auto r = RunPercept({"align", "--scans", dir + "/scans", "--voxel", "0.001", "--max-distance",
+                             "0.002", "--out", dir + "/out"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  for (const char* f : {"poses.txt", "graph.g2o", "merged.ply", "scans.json"}) {
+    EXPECT_TRUE(fs::exists(dir + "/out/" + f)) << f;
+  }
+  EXPECT_EQ(r.out.find("disconnected"), std::string::npos) << r.out;
+  std::ifstream in(dir + "/out/poses.txt");
+  std::string line;
+  std::map<std::string, Eigen::Matrix4d> found;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream ls(line);
+    std::string name;
+    double tx, ty, tz, qx, qy, qz, qw;
+    ASSERT_TRUE(static_cast<bool>(ls >> name >> tx >> ty >> tz >> qx >> qy >> qz >> qw)) << line;
+    Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
+    m.topLeftCorner<3, 3>() = Eigen::Quaterniond(qw, qx, qy, qz).normalized().toRotationMatrix();
+    m.topRightCorner<3, 1>() << tx, ty, tz;
+    found[name] = m;
+  }
+  ASSERT_EQ(found.size(), names.size()) << r.out;
+  double worst_deg = 0, worst_m = 0;
+  for (const std::string& n : names) {
+    ASSERT_TRUE(found.count(n)) << n;
+    const Eigen::Matrix4d truth = poses.at("bun000").inverse() * poses.at(n);
+    worst_deg = std::max(worst_deg, RotationDeg(found.at(n), truth));
+    worst_m = std::max(worst_m, TranslationM(found.at(n), truth));
+  }
+  std::printf("[ measured ] bunny ring without poses: worst %.3f deg, %.3f mm\n", worst_deg,
+              1000 * worst_m);
+  // Measured 2026-12-23: worst 0.375 degrees and 0.70 mm (the translation of
+  // pose * truth^-1, at the scanner origin about 0.2 m from the bunny).
+  EXPECT_LT(worst_deg, 0.5);
+  EXPECT_LT(worst_m, 0.001);
+}
+
+TEST(AlignCli, ScanFolderArgumentsAreChecked) {
+  const std::string dir = FreshDir("scans_bad");
+  fs::create_directories(dir + "/scans");
+  std::mt19937_64 rng(3);
+  WritePly(dir + "/scans/a.ply", Surface(&rng));
+  WritePly(dir + "/scans/b.ply", Surface(&rng));
+  std::ofstream(dir + "/poses.txt") << "a 0 0 0 0 0 0 1\nb 0 0 0 0 0 0 1\n";
+  const std::string scans = dir + "/scans", out = dir + "/out";
+  struct Case {
+    std::vector<std::string> args;
+    std::string says;
+  };
+  const std::vector<Case> cases = {
+      {{"--scans", scans, "--source", scans + "/a.ply", "--out", out}, "either --source"},
+      {{"--scans", scans, "--aligned-out", dir + "/x.ply", "--out", out}, "--aligned-out"},
+      {{"--scans", scans, "--method", "gicp", "--out", out}, "point-to-plane"},
+      {{"--scans", scans, "--poses", dir + "/poses.txt", "--init", "global", "--out", out},
+       "--init global"},
+      {{"--scans", dir + "/nope", "--out", out}, "no such folder"},
+      {{"--source", scans + "/a.ply", "--target", scans + "/b.ply", "--poses", dir + "/poses.txt",
+        "--out", dir + "/T.txt"},
+       "go with --scans"},
+      {{"--source", scans + "/a.ply", "--out", dir + "/T.txt"}, "--target"},
+  };
+  for (const Case& c : cases) {
+    std::vector<std::string> args = {"align"};
+    args.insert(args.end(), c.args.begin(), c.args.end());
+    const auto r = RunPercept(args);
+    EXPECT_EQ(r.exit_code, 2) << c.says << ": " << r.err;
+    EXPECT_NE(r.err.find(c.says), std::string::npos) << r.err;
+  }
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(dir + "/T.txt"));
+}
+
 PointSet ToPointSet(const std::vector<Eigen::Vector3d>& pts) {
   PointSet cloud;
   cloud.positions.resize(3, static_cast<Eigen::Index>(pts.size()));

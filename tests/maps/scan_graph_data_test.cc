@@ -126,5 +126,61 @@ TEST(ScanGraphBunny, PerturbedScansReturnToBunConf) {
   EXPECT_LT(worst_m, 0.0008);
 }
 
+// Multi-scan alignment with no pose at all (issue 5's "sequential pairs, then
+// a pose-graph refinement"): the ten scans in the order above, each matched to
+// the one before from a global registration, every overlapping pair then
+// verified as a loop closure, the graph optimised with bun000 fixed at the
+// identity. Compared with bun.conf relative to bun000.
+TEST(ScanGraphBunny, ScansWithoutPosesAlignFromGlobalRegistration) {
+  if (!std::filesystem::exists(kBunny + "/scan_to_common_4x4.txt")) {
+    GTEST_SKIP() << "shared dataset not found: " << kBunny
+                 << " (../shared/datasets is not available on this machine)";
+  }
+  const auto truth = test::ReadBunnyScanToCommon(kBunny + "/scan_to_common_4x4.txt");
+  const std::vector<std::string> names = {"bun000", "bun045", "bun090", "bun180", "bun270",
+                                          "bun315", "top2",   "top3",   "chin",   "ear_back"};
+  std::vector<Scan> scans;
+  std::vector<Rigid3> gt;  // bun000_from_scan
+  for (const std::string& name : names) {
+    StatusOr<PointSet> points = cloud::ReadCloud(kBunny + "/" + name + ".ply");
+    ASSERT_TRUE(points.ok()) << points.status().ToString();
+    Scan s;
+    s.name = name;
+    s.points = std::move(points).value();
+    scans.push_back(std::move(s));
+    gt.push_back(ToRigid(truth.at("bun000")).Inverse() * ToRigid(truth.at(name)));
+  }
+  ScanGraphOptions o;
+  o.sequential_global = true;
+  o.voxel = 0.001;
+  o.max_correspondence_distance = 0.002;
+  o.loop_min_separation = 1;
+  o.loop_proximity_candidates = 9;
+  o.loop_descriptor_candidates = 0;
+  o.loop_min_fitness = 0.3;
+  o.loop_max_distance = 0.01;
+  o.seed = 1;
+  StatusOr<ScanGraphResult> r = BuildScanGraph(scans, o);
+  ASSERT_TRUE(r.ok()) << r.status().ToString();
+  std::printf("bunny without poses: %zu sequential edges (%zu failed), %zu loop candidates, %zu "
+              "verified, %zu rejected, %zu piece(s), %.2f s matching\n",
+              r->sequential_edges, r->sequential_failures, r->loop_candidates, r->loop_verified,
+              r->loop_rejected, r->components, r->matching_time_s);
+  EXPECT_EQ(r->components, 1u);
+  double worst_deg = 0, worst_m = 0;
+  for (size_t k = 0; k < scans.size(); ++k) {
+    const double deg = RotationAngleDeg(r->poses[k].rotation * gt[k].rotation.conjugate());
+    const Eigen::Vector3d c = scans[k].points.positions.rowwise().mean();
+    const double m = (r->poses[k] * c - gt[k] * c).norm();
+    std::printf("  %-8s %.4f deg  centroid %.4f mm\n", names[k].c_str(), deg, 1000 * m);
+    worst_deg = std::max(worst_deg, deg);
+    worst_m = std::max(worst_m, m);
+  }
+  // Measured 2026-12-23: worst 0.34 degrees (ear_back) and 0.37 mm (ear_back's
+  // centroid), as good as from the perturbed bun.conf start above.
+  EXPECT_LT(worst_deg, 0.5);
+  EXPECT_LT(worst_m, 0.0006);
+}
+
 }  // namespace
 }  // namespace percept::maps

@@ -10,6 +10,7 @@
 #include <mutex>
 #include <set>
 #include <numeric>
+#include <queue>
 #include <optional>
 
 #include <Eigen/Cholesky>
@@ -237,6 +238,39 @@ std::vector<size_t> Components(size_t n, const std::vector<optim::PoseGraphEdge>
   return label;
 }
 
+// Places the vertices along the edges, best fit first (a maximum spanning
+// tree by fitness), from vertex 0 and then from the first vertex of every
+// piece not reached, which keeps its pose. Pieces that the sequential chain
+// left apart, and that loop closures joined, then start where those closures
+// put them rather than where the cut chain left them.
+void PlaceBySpanningTree(optim::PoseGraph* graph, const std::vector<double>& edge_fitness) {
+  const size_t n = graph->vertices.size();
+  std::vector<std::vector<size_t>> incident(n);
+  for (size_t e = 0; e < graph->edges.size(); ++e) {
+    incident[static_cast<size_t>(graph->edges[e].from)].push_back(e);
+    incident[static_cast<size_t>(graph->edges[e].to)].push_back(e);
+  }
+  std::vector<bool> placed(n, false);
+  for (size_t root = 0; root < n; ++root) {
+    if (placed[root]) continue;
+    placed[root] = true;
+    std::priority_queue<std::pair<double, size_t>> queue;  // (fitness, edge)
+    for (size_t e : incident[root]) queue.emplace(edge_fitness[e], e);
+    while (!queue.empty()) {
+      const optim::PoseGraphEdge& edge = graph->edges[queue.top().second];
+      queue.pop();
+      const size_t from = static_cast<size_t>(edge.from), to = static_cast<size_t>(edge.to);
+      if (placed[from] == placed[to]) continue;
+      const size_t next = placed[from] ? to : from;
+      graph->vertices[next].world_from_node =
+          placed[from] ? graph->vertices[from].world_from_node * edge.measurement
+                       : graph->vertices[to].world_from_node * edge.measurement.Inverse();
+      placed[next] = true;
+      for (size_t e : incident[next]) queue.emplace(edge_fitness[e], e);
+    }
+  }
+}
+
 }  // namespace
 
 const char* EdgeKindName(EdgeKind kind) {
@@ -389,9 +423,31 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
                          o.min_sigma, prior);
   };
 
+  // A match started from a global registration of the coarse levels (FPFH +
+  // RANSAC): no initial guess needed. An empty match when it finds nothing.
+  auto global_match = [&](size_t source, size_t target, double dist, uint64_t seed) {
+    cloud::GlobalOptions g;
+    g.voxel = 3 * voxel;
+    g.max_iterations = 20000;
+    g.min_fitness = 0;
+    g.seed = seed;
+    g.threads = 1;
+    StatusOr<cloud::RegistrationResult> gr = cloud::GlobalRegistration(
+        prepared[source].coarse.points, prepared[target].coarse.points, g);
+    if (!gr.ok() || !(gr->fitness > 0)) return ScanMatch();
+    const Eigen::Matrix4d t = gr->transformation;
+    const Rigid3 init(Eigen::Quaterniond(Eigen::Matrix3d(t.topLeftCorner<3, 3>())).normalized(),
+                      t.topRightCorner<3, 1>());
+    return match(source, target, init, dist, nullptr);
+  };
+
   // 2. Sequential matches (independent given the odometry: in parallel).
   const auto match_start = Clock::now();
   std::vector<ScanMatch> seq(n);
+  // The scan each sequential match is onto: the previous one, or with
+  // sequential_global an earlier one when the previous does not overlap.
+  std::vector<size_t> anchor(n);
+  for (size_t k = 1; k < n; ++k) anchor[k] = k - 1;
   std::vector<Rigid3> odometry(n);
   for (size_t k = 0; k < n; ++k) odometry[k] = scans[k].world_from_sensor;
   auto odometry_motion = [&](size_t k) { return odometry[k - 1].Inverse() * odometry[k]; };
@@ -423,6 +479,31 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
         ScanMatch still = sequential(k, Rigid3());
         if (good(still, o.min_fitness) || still.fitness > seq[k].fitness) seq[k] = still;
       }
+      if (o.sequential_global) {
+        // A wrong local minimum can fit a fair share of the points too: the
+        // better fit of the two wins, whether or not the first was good.
+        const ScanMatch g = global_match(k, k - 1, max_dist, o.seed + k);
+        const bool g_good = good(g, o.min_fitness);
+        if ((g_good && !good(seq[k], o.min_fitness)) ||
+            (g_good == good(seq[k], o.min_fitness) && g.fitness > seq[k].fitness)) {
+          seq[k] = g;
+        }
+        // No overlap with the previous scan (a view from above after a ring
+        // around the object): the best fit among the earlier scans, so that
+        // the chain does not break.
+        if (!good(seq[k], o.min_fitness)) {
+          for (size_t j = k - 1; j-- > 0;) {
+            if (cancelled()) return Cancelled("scan_graph: interrupted");
+            const ScanMatch e = global_match(k, j, max_dist, o.seed + k * 7919 + j);
+            if (good(e, o.min_fitness) &&
+                (!good(seq[k], o.min_fitness) || e.fitness > seq[k].fitness)) {
+              seq[k] = e;
+              anchor[k] = j;
+            }
+          }
+          result.matched_pairs += k - 1;
+        }
+      }
       // Only an accepted match seeds the next one.
       velocity = good(seq[k], o.min_fitness) ? seq[k].target_from_source : Rigid3();
       report("sequential", k, n - 1);
@@ -436,11 +517,11 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
   result.initial_poses.resize(n);
   result.initial_poses[0] = has_guess ? odometry[0] : Rigid3();
   for (size_t k = 0; k < n; ++k) graph.vertices[k].id = static_cast<int64_t>(k);
-  Rigid3 chained = result.initial_poses[0];
-  graph.vertices[0].world_from_node = chained;
+  graph.vertices[0].world_from_node = result.initial_poses[0];
+  std::vector<double> edge_fitness;  // per graph edge
   for (size_t k = 1; k < n; ++k) {
     ScanEdgeReport rep;
-    rep.from = k - 1;
+    rep.from = anchor[k];
     rep.to = k;
     rep.source = "sequential";
     rep.fitness = seq[k].fitness;
@@ -448,7 +529,7 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
     rep.iterations = seq[k].iterations;
     rep.measurement = seq[k].target_from_source;
     optim::PoseGraphEdge edge;
-    edge.from = static_cast<int64_t>(k - 1);
+    edge.from = static_cast<int64_t>(anchor[k]);
     edge.to = static_cast<int64_t>(k);
     if (good(seq[k], o.min_fitness)) {
       edge.measurement = seq[k].target_from_source;
@@ -462,7 +543,9 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
                    "(max {:.4g}){}",
                    scans[k].name, scans[k - 1].name, seq[k].fitness, o.min_fitness, seq[k].rmse,
                    max_rmse,
-                   has_odometry ? ", odometry edge used" : ": the graph is cut here");
+                   has_odometry ? ", odometry edge used"
+                   : o.sequential_global ? " (nor any earlier scan): the graph is cut here"
+                                         : ": the graph is cut here");
       if (has_odometry) {
         edge.measurement = odometry_motion(k);
         edge.information = OdometryInformation(edge.measurement, o);
@@ -470,16 +553,26 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
         rep.accepted = true;
       }
     }
-    if (rep.accepted) graph.edges.push_back(edge);
+    if (rep.accepted) {
+      graph.edges.push_back(edge);
+      edge_fitness.push_back(rep.fitness);
+    }
     result.edges.push_back(rep);
-    chained = chained * (rep.accepted ? edge.measurement
-                                      : (has_odometry ? odometry_motion(k) : Rigid3()));
+    const Rigid3 chained = graph.vertices[rep.accepted ? anchor[k] : k - 1].world_from_node *
+                           (rep.accepted ? edge.measurement
+                                         : (has_odometry ? odometry_motion(k) : Rigid3()));
     graph.vertices[k].world_from_node = chained;
     result.initial_poses[k] = has_guess ? odometry[k] : chained;
   }
   if (o.pose_role == ScanGraphOptions::PoseRole::kInitialGuess && has_guess) {
     for (size_t k = 0; k < n; ++k) graph.vertices[k].world_from_node = odometry[k];
   }
+  // Without any pose, a cut chain leaves its pieces at arbitrary places: a
+  // loop-closure candidate between two pieces is verified from a global
+  // registration, not from that estimate.
+  size_t sequential_pieces = 1;
+  const std::vector<size_t> piece = Components(n, graph.edges, &sequential_pieces);
+  const bool pieces_misplaced = !has_guess && sequential_pieces > 1;
 
   // 3. Loop closures, in sequence order, re-optimising after each accepted
   // one so that later candidates are judged on a corrected estimate.
@@ -528,6 +621,7 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
       const Eigen::Vector3d cj = graph.vertices[j].world_from_node.translation;
       std::vector<std::pair<double, size_t>> near;
       for (size_t i = 0; i + o.loop_min_separation <= j && i + 1 < j; ++i) {
+        if (i == anchor[j]) continue;  // linked by its sequential edge
         const double d = (graph.vertices[i].world_from_node.translation - cj).norm();
         if (d < result.loop_radius) near.emplace_back(d, i);
       }
@@ -541,6 +635,7 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
       if (o.loop_descriptor_candidates > 0) {
         std::vector<std::pair<double, size_t>> by_descriptor;
         for (size_t i = 0; i + o.loop_min_separation <= j && i + 1 < j; ++i) {
+          if (i == anchor[j]) continue;
           by_descriptor.emplace_back((prepared[i].descriptor - prepared[j].descriptor).lpNorm<1>(), i);
         }
         const size_t k = std::min<size_t>(by_descriptor.size(), o.loop_descriptor_candidates);
@@ -559,26 +654,15 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
         ++result.loop_candidates;
         const Rigid3 estimate =
             graph.vertices[i].world_from_node.Inverse() * graph.vertices[j].world_from_node;
+        const bool apart = pieces_misplaced && piece[i] != piece[j];
         ScanMatch m;
-        if (cand.source == "proximity") {
+        if (cand.source == "proximity" && !apart) {
           m = match(j, i, estimate, loop_dist, nullptr);
         }
-        if (cand.source == "descriptor" || (has_odometry && !good(m, o.loop_min_fitness))) {
-          cloud::GlobalOptions g;
-          g.voxel = 3 * voxel;
-          g.max_iterations = 20000;
-          g.min_fitness = 0;
-          g.seed = o.seed + i * 7919 + j;
-          g.threads = 1;
-          StatusOr<cloud::RegistrationResult> gr =
-              cloud::GlobalRegistration(prepared[j].coarse.points, prepared[i].coarse.points, g);
-          if (gr.ok() && gr->fitness > 0) {
-            const Eigen::Matrix4d t = gr->transformation;
-            Rigid3 init(Eigen::Quaterniond(Eigen::Matrix3d(t.topLeftCorner<3, 3>())).normalized(),
-                        t.topRightCorner<3, 1>());
-            ScanMatch mg = match(j, i, init, loop_dist, nullptr);
-            if (good(mg, o.loop_min_fitness) || mg.fitness > m.fitness) m = mg;
-          }
+        if (cand.source == "descriptor" || apart ||
+            (has_odometry && !good(m, o.loop_min_fitness))) {
+          const ScanMatch mg = global_match(j, i, loop_dist, o.seed + i * 7919 + j);
+          if (good(mg, o.loop_min_fitness) || mg.fitness > m.fitness) m = mg;
         }
         ++result.matched_pairs;
         ScanEdgeReport rep;
@@ -607,6 +691,7 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
           edge.loop_closure = true;
           edge.label = cand.source;
           graph.edges.push_back(edge);
+          edge_fitness.push_back(m.fitness);
           rep.accepted = true;
           ++result.loop_verified;
           ++accepted_since_opt;
@@ -627,6 +712,7 @@ StatusOr<ScanGraphResult> BuildScanGraph(const std::vector<Scan>& scans,
 
   // 4. Final optimisation. A cut graph keeps each piece's first scan fixed.
   const auto opt_start = Clock::now();
+  if (pieces_misplaced) PlaceBySpanningTree(&graph, edge_fitness);
   // Which edges the robustness applies to: loop closures; with an initial
   // guess (object scans, no odometry) every match, since no sequential edge
   // is more trustworthy than another.

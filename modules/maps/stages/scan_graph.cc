@@ -145,6 +145,7 @@ Status Run(pipeline::StageContext& ctx) {
     o.max_correspondence_distance = p["max_distance"];
     o.max_iterations = static_cast<int>(p["max_iterations"]);
     o.min_fitness = p["min_fitness"];
+    o.sequential_global = p["sequential_global"];
     o.pose_role = p["pose_role"] == "initial_guess" ? maps::ScanGraphOptions::PoseRole::kInitialGuess
                                                     : maps::ScanGraphOptions::PoseRole::kOdometry;
     o.odometry_weight = p["odometry_weight"];
@@ -326,6 +327,9 @@ pipeline::StageDef ScanGraphStage() {
       ParamSpec::Int("max_iterations", 30).Range(1, 1000).Doc("ICP iterations per pass"),
       ParamSpec::Double("min_fitness", 0.3).Range(0, 1).Doc(
           "sequential matches below this inlier fraction fall back to odometry"),
+      ParamSpec::Bool("sequential_global", false)
+          .Doc("scans without poses: also start every sequential match from a global registration "
+               "(FPFH + RANSAC) and keep the better fit (object scans all around)"),
       ParamSpec::Double("odometry_weight", 1.0).Range(0, 1e6).Doc(
           "weight of the odometry prior in the ICP cost (0: none)"),
       ParamSpec::Double("odometry_translation_sigma", 0.02).Range(1e-6, 1).Doc(

@@ -9,7 +9,9 @@
 //    information of the odometry model (translation sigma proportional to the
 //    step, rotation sigma per metre plus a floor) times `odometry_weight`:
 //    x_t = argmax p(z_t | x_t, m) p(x_t | u_t-1, x_t-1). Without input poses
-//    the previous relative motion seeds the next match (constant velocity).
+//    the previous relative motion seeds the next match (constant velocity),
+//    and with `sequential_global` a global registration (FPFH + RANSAC) also
+//    starts it: scans without any pose, such as object scans all around.
 //    A match whose fitness is below min_fitness falls back to the odometry
 //    edge (with the odometry information) when there is odometry, and else
 //    leaves the graph disconnected there (reported; each piece then keeps its
@@ -68,6 +70,12 @@ struct ScanGraphOptions {
   int max_iterations = 30;       // Gauss-Newton iterations per pass
   int normal_neighbors = 20;
   double min_fitness = 0.3;      // sequential edges
+  // Scans without poses (object scans taken all around, a hand-held scanner):
+  // every sequential match is also started from a global registration (FPFH
+  // + RANSAC, cloud module) and the better of the two fits is kept, so that
+  // no initial guess is needed. Without it a match starts from the previous
+  // motion (constant velocity), then from standing still.
+  bool sequential_global = false;
   // What the scans' input poses are. kOdometry: a motion estimate (prior of
   // the sequential matches, fallback edge when a match fails, start of the
   // graph). kInitialGuess: only the start of the graph (e.g. a rough manual
