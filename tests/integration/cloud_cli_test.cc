@@ -609,6 +609,73 @@ TEST(CloudConfigs, FitPrimitivesStageFindsASphere) {
   EXPECT_NEAR(fit["rms_m"].get<double>(), 0.0003, 0.0001);
 }
 
+// export_cloud: a cloud written to the workspace as PCD in millimetres
+// (ASCII) and as XYZ in metres, read back by hand; a file name that would
+// leave the workspace is refused and nothing is published.
+TEST(CloudConfigs, ExportCloudWritesPcdAndXyzInTheWorkspace) {
+  const std::string dir = FreshDir("export_cloud");
+  PointSet cloud;
+  cloud.positions.resize(3, 3);
+  cloud.positions << 1.0, 2.5, -3.25,  //
+      0.5, 0.125, 4.0,                 //
+      -2.0, 1.0, 0.75;
+  WritePly(dir + "/in.ply", cloud);
+  std::ofstream(dir + "/export.yaml")
+      << "version: 1\nstages:\n  - load_cloud: {path: in.ply}\n"
+         "  - export_cloud: {id: pcd, input: [load_cloud], file: points_mm.pcd, units: mm, "
+         "encoding: ascii}\n"
+         "  - export_cloud: {id: xyz, input: [load_cloud], file: points.xyz}\n";
+  const auto r = RunPercept({"run", dir + "/export.yaml", "--workspace", dir + "/ws"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  // PCD: the header, then one row per point in millimetres.
+  std::ifstream pcd(dir + "/ws/points_mm.pcd");
+  ASSERT_TRUE(pcd) << "WORKSPACE/points_mm.pcd not published";
+  std::string line;
+  bool ascii = false;
+  size_t declared = 0;
+  while (std::getline(pcd, line)) {
+    if (line.rfind("POINTS ", 0) == 0) declared = std::stoul(line.substr(7));
+    if (line == "DATA ascii") {
+      ascii = true;
+      break;
+    }
+  }
+  ASSERT_TRUE(ascii);
+  EXPECT_EQ(declared, 3u);
+  for (Eigen::Index i = 0; i < 3; ++i) {
+    double x, y, z;
+    ASSERT_TRUE(static_cast<bool>(pcd >> x >> y >> z)) << i;
+    EXPECT_NEAR(x, 1000 * cloud.positions(0, i), 1e-3) << i;
+    EXPECT_NEAR(y, 1000 * cloud.positions(1, i), 1e-3) << i;
+    EXPECT_NEAR(z, 1000 * cloud.positions(2, i), 1e-3) << i;
+  }
+  // XYZ: a '#' header line, then x y z in metres.
+  std::ifstream xyz(dir + "/ws/points.xyz");
+  ASSERT_TRUE(xyz);
+  ASSERT_TRUE(static_cast<bool>(std::getline(xyz, line)));
+  EXPECT_EQ(line.rfind("#", 0), 0u) << line;
+  for (Eigen::Index i = 0; i < 3; ++i) {
+    double x, y, z;
+    ASSERT_TRUE(static_cast<bool>(xyz >> x >> y >> z)) << i;
+    EXPECT_DOUBLE_EQ(x, cloud.positions(0, i));
+    EXPECT_DOUBLE_EQ(y, cloud.positions(1, i));
+    EXPECT_DOUBLE_EQ(z, cloud.positions(2, i));
+  }
+
+  std::ofstream(dir + "/bad.yaml") << "version: 1\nstages:\n  - load_cloud: {path: in.ply}\n"
+                                      "  - export_cloud: {file: ../escape.pcd}\n";
+  const auto bad = RunPercept({"run", dir + "/bad.yaml", "--workspace", dir + "/ws_bad"});
+  EXPECT_EQ(bad.exit_code, 2) << bad.out << bad.err;
+  EXPECT_NE(bad.err.find("plain file name"), std::string::npos) << bad.err;
+  EXPECT_FALSE(fs::exists(dir + "/escape.pcd"));
+  std::ofstream(dir + "/bad_ext.yaml") << "version: 1\nstages:\n  - load_cloud: {path: in.ply}\n"
+                                          "  - export_cloud: {file: points.las}\n";
+  const auto ext = RunPercept({"run", dir + "/bad_ext.yaml", "--workspace", dir + "/ws_ext"});
+  EXPECT_EQ(ext.exit_code, 2) << ext.out << ext.err;
+  EXPECT_NE(ext.err.find(".las"), std::string::npos) << ext.err;
+  EXPECT_FALSE(fs::exists(dir + "/ws_ext/points.las"));
+}
+
 TEST(CloudConfigs, GroundSegmentationOfAnIsprsSample) {
   const std::string sample = kShared + "/3d/isprs-filtertest/labeled_pcd/samp12.pcd";
   if (!fs::exists(sample)) GTEST_SKIP() << "no " << sample << " (shared dataset absent)";

@@ -18,6 +18,7 @@ pipeline::StageDef RegisterStage();
 pipeline::StageDef SegmentStage();
 pipeline::StageDef CompareStage();
 pipeline::StageDef FitPrimitivesStage();
+pipeline::StageDef ExportCloudStage();
 
 // The cloud feeding input `slot` of the running stage.
 StatusOr<PointSet> ReadCloudInput(const pipeline::StageContext& ctx, const std::string& slot);

@@ -75,7 +75,7 @@ void AddCloudMetrics(const PointSet& points, nlohmann::json* metrics) {
 
 Status RegisterCloudStages(pipeline::StageRegistry& registry) {
   for (auto make : {LoadCloudStage, FilterStage, NormalsStage, AttributesStage, RegisterStage,
-                    SegmentStage, CompareStage, FitPrimitivesStage}) {
+                    SegmentStage, CompareStage, FitPrimitivesStage, ExportCloudStage}) {
     PERCEPT_RETURN_IF_ERROR(registry.Register(make()));
   }
   return Status::Ok();
