@@ -471,7 +471,9 @@ int main(int argc, char** argv) {
   recognize->add_option("--out", recognize_args.out,
                         "folder for detections.json and scene_detections.ply")
       ->required();
-  recognize->add_option("--method", recognize_args.method, "local (global is not built yet)")
+  recognize->add_option("--method", recognize_args.method,
+                        "local (keypoints, local descriptors) or global (table plane, clusters, "
+                        "VFH against rendered views; needs --viewpoint x,y,z)")
       ->check(CLI::IsMember({"local", "global"}));
   recognize->add_option("--keypoints", recognize_args.keypoints, "uniform or iss")
       ->check(CLI::IsMember({"uniform", "iss"}));

@@ -13,7 +13,7 @@ struct RecognizeArgs {
   std::string scene;                  // scene cloud file
   std::string models;                 // model file or folder
   std::string out;                    // folder; required
-  std::string method = "local";       // local (global: not built yet)
+  std::string method = "local";       // local or global (segmentation first)
   std::string keypoints = "uniform";  // uniform, iss
   std::string descriptor = "shot";    // shot, fpfh, spin
   std::string units = "m";            // of the model files

@@ -52,6 +52,29 @@ TEST(RecognizeCli, MilkCartonDetectionsJsonAndOverlay) {
   EXPECT_GT(best["verification"]["supported"].get<int>(), 0);
 }
 
+// The global strategy through the CLI: the carton found alone, with the
+// view that matched named in detections.json.
+TEST(RecognizeCli, MilkCartonByTheGlobalStrategy) {
+  if (!fs::exists(kMilk + "/milk.pcd")) GTEST_SKIP() << "shared dataset not found: " << kMilk;
+  const std::string out = FreshDir("milk_global") + "/out";
+  const auto r = RunPercept({"recognize", "--scene", kMilk + "/milk_cartoon_all_small_clorox.pcd",
+                             "--models", kMilk + "/milk.pcd", "--method", "global", "--out", out});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find(" clusters)"), std::string::npos) << r.out;
+  std::ifstream in(out + "/detections.json");
+  const nlohmann::json d = nlohmann::json::parse(in);
+  ASSERT_EQ(d["detections"].size(), 1u) << r.out;
+  const auto& best = d["detections"][0];
+  EXPECT_EQ(best["model"], "milk");
+  EXPECT_GE(best["view"].get<int>(), 0);
+  EXPECT_EQ(d["models"][0]["views"].get<int>(), 42);
+  auto gt = cloud::ReadTransform(kMilk + "/gt_milk_to_scene.txt");
+  ASSERT_TRUE(gt.ok()) << gt.status().ToString();
+  for (int row = 0; row < 3; ++row) {
+    EXPECT_NEAR(best["pose"][row * 4 + 3].get<double>(), (*gt)(row, 3), 0.03) << "row " << row;
+  }
+}
+
 TEST(RecognizeCli, Train3dLibraryIsUsedAndCheckedByRecognize) {
   if (!fs::exists(kMilk + "/milk.pcd")) GTEST_SKIP() << "shared dataset not found: " << kMilk;
   const std::string dir = FreshDir("lib");
@@ -106,7 +129,8 @@ TEST(RecognizeCli, BadInputIsAUsageError) {
     std::ofstream f(dir + "/scene.xyz");
     f << "0 0 0\n1 0 0\n0 1 0\n";
   }
-  // A missing scene, a missing model folder, the global pipeline (not built).
+  // A missing scene, a missing model folder, the global strategy without a
+  // sensor position.
   auto r = RunPercept({"recognize", "--scene", dir + "/none.pcd", "--models", dir, "--out", dir + "/o"});
   EXPECT_EQ(r.exit_code, 2) << r.err;
   EXPECT_NE(r.err.find("none.pcd"), std::string::npos) << r.err;
@@ -115,9 +139,9 @@ TEST(RecognizeCli, BadInputIsAUsageError) {
   EXPECT_EQ(r.exit_code, 2) << r.err;
   EXPECT_NE(r.err.find("nomodels"), std::string::npos) << r.err;
   r = RunPercept({"recognize", "--scene", dir + "/scene.xyz", "--models", dir + "/scene.xyz",
-                  "--out", dir + "/o", "--method", "global"});
+                  "--out", dir + "/o", "--method", "global", "--viewpoint", "outward"});
   EXPECT_EQ(r.exit_code, 2) << r.err;
-  EXPECT_NE(r.err.find("not built"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("--viewpoint x,y,z"), std::string::npos) << r.err;
   r = RunPercept({"recognize", "--scene", dir + "/scene.xyz", "--models", dir + "/scene.xyz",
                   "--out", dir + "/o", "--viewpoint", "1,2"});
   EXPECT_EQ(r.exit_code, 2) << r.err;

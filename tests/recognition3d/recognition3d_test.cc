@@ -22,7 +22,9 @@
 #include "percept/recognition3d/descriptors.h"
 #include "percept/recognition3d/keypoints.h"
 #include "percept/recognition3d/model_io.h"
+#include "percept/cloud/kdtree.h"
 #include "percept/recognition3d/recognizer.h"
+#include "percept/recognition3d/synthetic.h"
 
 namespace percept::recognition3d {
 namespace {
@@ -264,6 +266,134 @@ TEST(Recognize, FindsARigidCopyOfTheModel) {
   // Two samplings of one surface at voxel D / 100: well under a voxel.
   EXPECT_LT(rot, 0.5);
   EXPECT_LT(centre, model->options.voxel / 2);
+}
+
+// Views of the ellipsoid: 42 cameras at 3 diameters. The ellipsoid is
+// convex, so a view samples the side that faces its camera: every point of
+// it faces the camera, and every facing point has a view point within two
+// pixels (no holes).
+TEST(Views, EachViewSeesTheSideFacingItsCamera) {
+  const PointSet points = Ellipsoid(20000, 3);
+  auto views = RenderViews(points, Eigen::Vector3d::Zero(), 0.2, ViewOptions());
+  ASSERT_TRUE(views.ok()) << views.status().ToString();
+  ASSERT_EQ(views->size(), 42u);
+  ViewOptions coarse;
+  coarse.subdivisions = 0;
+  EXPECT_EQ(RenderViews(points, Eigen::Vector3d::Zero(), 0.2, coarse)->size(), 12u);
+  for (const ModelView& v : *views) {
+    EXPECT_NEAR(v.camera.norm(), 0.6, 1e-9);
+    // The centroid lies on the optical axis, in front of the camera.
+    const Eigen::Vector4d c = v.cam_from_model * Eigen::Vector4d(0, 0, 0, 1);
+    EXPECT_NEAR(c.x(), 0, 1e-9);
+    EXPECT_NEAR(c.y(), 0, 1e-9);
+    EXPECT_NEAR(c.z(), 0.6, 1e-9);
+    for (int i : v.visible) {
+      const Eigen::Vector3d p = points.positions.col(i);
+      EXPECT_GT(points.normals.col(i).cast<double>().dot(v.camera - p), 0) << i;
+    }
+    const PointSet seen = ViewCloud(points, v);
+    const cloud::KdTree tree(seen.positions);
+    const double pixel = ViewOptions().pixel * 0.2;  // at the centroid's depth
+    size_t facing = 0, covered = 0;
+    for (Eigen::Index i = 0; i < points.positions.cols(); ++i) {
+      const Eigen::Vector3d p = points.positions.col(i);
+      const Eigen::Vector3d n = points.normals.col(i).cast<double>();
+      // Facing, and not at a grazing angle (there a pixel spans more surface).
+      if (n.dot((v.camera - p).normalized()) < 0.3) continue;
+      ++facing;
+      double d2 = 0;
+      covered += tree.Nearest(p, 4 * pixel * pixel, &d2) >= 0;
+    }
+    EXPECT_GE(covered, facing * 99 / 100);
+  }
+  ViewOptions bad;
+  bad.distance = 0.5;  // inside the model
+  EXPECT_FALSE(RenderViews(points, Eigen::Vector3d::Zero(), 0.2, bad).ok());
+}
+
+// Two balls, one behind the other from some cameras: no view holds a point
+// whose line of sight to the camera passes through the other ball.
+TEST(Views, HiddenPointsAreNotVisible) {
+  std::mt19937_64 rng(8);
+  std::normal_distribution<double> g(0, 1);
+  const Eigen::Vector3d centres[2] = {{0, 0, 0.05}, {0, 0, -0.05}};
+  const double radius = 0.03;
+  PointSet balls;
+  balls.positions.resize(3, 20000);
+  balls.normals.resize(3, 20000);
+  for (Eigen::Index i = 0; i < 20000; ++i) {
+    const Eigen::Vector3d u = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+    balls.positions.col(i) = centres[i % 2] + radius * u;
+    balls.normals.col(i) = u.cast<float>();
+  }
+  auto views = RenderViews(balls, Eigen::Vector3d::Zero(), 0.16, ViewOptions());
+  ASSERT_TRUE(views.ok()) << views.status().ToString();
+  size_t hidden_checked = 0;
+  for (const ModelView& v : *views) {
+    for (int i : v.visible) {
+      const Eigen::Vector3d p = balls.positions.col(i);
+      const Eigen::Vector3d other = centres[1 - i % 2];
+      // Distance from the other ball's centre to the segment p -> camera.
+      const Eigen::Vector3d d = v.camera - p;
+      const double t = std::clamp((other - p).dot(d) / d.squaredNorm(), 0.0, 1.0);
+      EXPECT_GT((p + t * d - other).norm(), 0.98 * radius) << "point " << i << " seen through a ball";
+      ++hidden_checked;
+    }
+  }
+  EXPECT_GT(hidden_checked, 0u);
+}
+
+// VFH of a cloud and of its rigid copy, the viewpoint moved with it, agree;
+// a different viewpoint gives another histogram.
+TEST(GlobalDescriptors, VfhOfARigidCopyAgreesAndDependsOnTheView) {
+  const PointSet points = Ellipsoid(5000, 4);
+  const Eigen::Matrix4d m = Pose(0.7, -0.4, 2.1, {0.3, -1.2, 0.8});
+  const Eigen::Vector3d viewpoint(0.0, 0.0, 0.6);
+  auto a = ComputeGlobalDescriptor(points, GlobalDescriptorType::kVfh, viewpoint);
+  const Eigen::Vector3d moved_viewpoint = m.topLeftCorner<3, 3>() * viewpoint + m.topRightCorner<3, 1>();
+  auto b = ComputeGlobalDescriptor(Transformed(points, m), GlobalDescriptorType::kVfh, moved_viewpoint);
+  auto other = ComputeGlobalDescriptor(points, GlobalDescriptorType::kVfh, Eigen::Vector3d(0.6, 0, 0));
+  ASSERT_TRUE(a.ok() && b.ok() && other.ok()) << a.status().ToString();
+  ASSERT_EQ(a->size(), 308);
+  const double scale = a->cwiseAbs().maxCoeff();
+  EXPECT_LT((*a - *b).cwiseAbs().maxCoeff() / scale, 1e-4);
+  EXPECT_GT((*a - *other).lpNorm<1>(), 0.01 * a->lpNorm<1>());
+  PointSet few = points;
+  few.positions.conservativeResize(3, 5);
+  few.normals.conservativeResize(3, 5);
+  EXPECT_FALSE(ComputeGlobalDescriptor(few, GlobalDescriptorType::kVfh, viewpoint).ok());
+  EXPECT_FALSE(GlobalDescriptorTypeFromName("esf").ok());
+}
+
+// The global strategy on a clean scene: the object standing on a table,
+// seen from the origin (one side only, as a sensor sees it).
+TEST(Recognize, GlobalStrategyFindsTheObjectOnATable) {
+  const cloud::Mesh mesh = ObjectMesh();
+  auto model = BuildModel("object", cloud::SampleMesh(mesh, 40000, 9), ModelOptions{});
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  ASSERT_TRUE(BuildModelViews(&*model, ViewOptions(), GlobalDescriptorType::kVfh).ok());
+  SyntheticSceneOptions so;
+  so.min_objects = so.max_objects = 1;
+  so.occlusion = 0;
+  so.noise = 0.002;
+  so.seed = 5;
+  auto scene = MakeSyntheticScene({cloud::SampleMesh(mesh, 300000, 2)}, {model->diameter}, so);
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  RecognitionOptions ro;
+  ro.strategy = RecognitionOptions::Strategy::kGlobal;
+  auto result = Recognize(scene->cloud, {*model}, ro);
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  EXPECT_GE(result->scene_clusters, 1u);
+  ASSERT_EQ(result->detections.size(), 1u);
+  const Detection& d = result->detections[0];
+  const Eigen::Matrix4d truth = scene->objects[0].pose;
+  std::printf("global on a table: %.3f deg, %.5f m, view %d\n", cloud::RotationErrorDeg(d.pose, truth),
+              CentreError(d.pose, truth, model->centroid), d.view);
+  EXPECT_TRUE(IsCorrectPose(d.pose, truth, model->diameter, model->centroid, 2.0, 0.02));
+  EXPECT_GE(d.view, 0);
+  // Without a viewpoint the global strategy is refused.
+  ro.viewpoint.reset();
+  EXPECT_FALSE(Recognize(scene->cloud, {*model}, ro).ok());
 }
 
 TEST(Recognize, BadInput) {

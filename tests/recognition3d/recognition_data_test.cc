@@ -74,6 +74,37 @@ TEST(RecognitionData, MilkCartonInItsKinectScene) {
   EXPECT_LT(trans, 0.005);
 }
 
+// The same scene by the global strategy: the TableTop clusters of the
+// Kinect scene, VFH against 42 rendered views of the carton.
+TEST(RecognitionData, MilkCartonByTheGlobalStrategy) {
+  const std::string dir = kData + "/pcl-correspondence-grouping";
+  if (!std::filesystem::exists(dir + "/milk.pcd")) {
+    GTEST_SKIP() << "shared dataset not found: " << dir;
+  }
+  auto model_points = cloud::ReadCloud(dir + "/milk.pcd");
+  ASSERT_TRUE(model_points.ok()) << model_points.status().ToString();
+  auto scene = cloud::ReadCloud(dir + "/milk_cartoon_all_small_clorox.pcd");
+  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
+  auto truth = cloud::ReadTransform(dir + "/gt_milk_to_scene.txt");
+  ASSERT_TRUE(truth.ok()) << truth.status().ToString();
+  auto model = BuildModel("milk", *model_points, ModelOptions());
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  ASSERT_TRUE(BuildModelViews(&*model, ViewOptions(), GlobalDescriptorType::kVfh).ok());
+  RecognitionOptions ropt;
+  ropt.strategy = RecognitionOptions::Strategy::kGlobal;
+  auto result = Recognize(*scene, {*model}, ropt);
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  std::printf("global: %zu clusters described\n", result->scene_clusters);
+  Print(*result, *truth);
+  ASSERT_GE(result->detections.size(), 1u);
+  const Detection& d = result->detections[0];
+  const double rot = cloud::RotationErrorDeg(d.pose, *truth);
+  const double trans = CentreError(d.pose, *truth, model->centroid);
+  std::printf("milk (global): rotation error %.4f deg, error at the centroid %.5f m\n", rot, trans);
+  EXPECT_LT(rot, 2.0);
+  EXPECT_LT(trans, 0.005);
+}
+
 }  // namespace
 }  // namespace percept::recognition3d
 

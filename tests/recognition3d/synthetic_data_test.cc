@@ -24,7 +24,7 @@ struct Counts {
 };
 
 Counts RunScenes(const Model& model, const PointSet& dense, int scenes, double occlusion,
-                 double noise, DescriptorType type) {
+                 double noise, const char* what, RecognitionOptions ro = {}) {
   Counts c;
   for (int s = 0; s < scenes; ++s) {
     SyntheticSceneOptions so;
@@ -34,7 +34,6 @@ Counts RunScenes(const Model& model, const PointSet& dense, int scenes, double o
     auto scene = MakeSyntheticScene({dense}, {model.diameter}, so);
     EXPECT_TRUE(scene.ok()) << scene.status().ToString();
     if (!scene.ok()) return c;
-    RecognitionOptions ro;
     ro.seed = static_cast<uint64_t>(s);
     auto result = Recognize(scene->cloud, {model}, ro);
     EXPECT_TRUE(result.ok()) << result.status().ToString();
@@ -52,7 +51,7 @@ Counts RunScenes(const Model& model, const PointSet& dense, int scenes, double o
       }
     }
     std::printf("%s scene %d: %zu objects (%zu points, %.2f s), %zu found, %zu detections\n",
-                DescriptorTypeName(type), s, scene->objects.size(), scene->cloud.size(),
+                what, s, scene->objects.size(), scene->cloud.size(),
                 result->time_s, found, result->detections.size());
     c.objects += scene->objects.size();
     c.found += found;
@@ -70,7 +69,7 @@ TEST(SyntheticScenes, LocalShotRecallAndPrecision) {
   auto model = BuildModel("bunny", cloud::SampleMesh(*mesh, 60000, 1), mo);
   ASSERT_TRUE(model.ok()) << model.status().ToString();
   const PointSet dense = cloud::SampleMesh(*mesh, 300000, 2);
-  const Counts c = RunScenes(*model, dense, 8, 0.3, 0.005, DescriptorType::kShot);
+  const Counts c = RunScenes(*model, dense, 8, 0.3, 0.005, "shot");
   const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
   const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 0.0;
   std::printf("SHOT: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n", recall, c.found,
@@ -92,13 +91,45 @@ TEST(SyntheticScenes, FpfhAndSpinImagesForComparison) {
     mo.descriptor = type;
     auto model = BuildModel("bunny", cloud::SampleMesh(*mesh, 60000, 1), mo);
     ASSERT_TRUE(model.ok()) << model.status().ToString();
-    const Counts c = RunScenes(*model, dense, 4, 0.3, 0.005, type);
+    const Counts c = RunScenes(*model, dense, 4, 0.3, 0.005, DescriptorTypeName(type));
     const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
     const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 1.0;
     std::printf("%s: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n",
                 DescriptorTypeName(type), recall, c.found, c.objects, precision, c.correct,
                 c.detections);
     EXPECT_GE(precision, 0.9) << DescriptorTypeName(type);
+  }
+}
+
+// The global strategy (segmentation first: TableTop clusters, VFH against
+// 42 views rendered around the model, poses from the 8 nearest views, ICP
+// of each cluster onto the model) on the same kind of scenes, without
+// occlusion and with the 30%. Global descriptors describe the whole
+// visible object, so occlusion changes them: the comparison the course
+// cites (Alexandre 2012) and why the local strategy is the default.
+TEST(SyntheticScenes, GlobalVfhWithAndWithoutOcclusion) {
+  if (!std::filesystem::exists(kBunny)) GTEST_SKIP() << "shared dataset not found: " << kBunny;
+  auto mesh = cloud::ReadMesh(kBunny);
+  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
+  ModelOptions mo;
+  auto model = BuildModel("bunny", cloud::SampleMesh(*mesh, 60000, 1), mo);
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  ASSERT_TRUE(BuildModelViews(&*model, ViewOptions(), GlobalDescriptorType::kVfh).ok());
+  EXPECT_EQ(model->views.size(), 42u);
+  const PointSet dense = cloud::SampleMesh(*mesh, 300000, 2);
+  RecognitionOptions ro;
+  ro.strategy = RecognitionOptions::Strategy::kGlobal;
+  for (const double occlusion : {0.0, 0.3}) {
+    const Counts c = RunScenes(*model, dense, occlusion > 0 ? 4 : 8, occlusion, 0.005, "vfh", ro);
+    const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
+    const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 1.0;
+    std::printf("VFH (global), occlusion %.1f: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n",
+                occlusion, recall, c.found, c.objects, precision, c.correct, c.detections);
+    // Whatever it finds is right, occluded or not.
+    EXPECT_GE(precision, 0.9) << occlusion;
+    // Measured 2026-12-23: 0.885 (23 / 26) without occlusion; 0.077 (1 / 13)
+    // with 30%.
+    if (occlusion == 0) EXPECT_GE(recall, 0.7);
   }
 }
 

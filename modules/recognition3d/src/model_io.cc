@@ -147,7 +147,7 @@ nlohmann::json DetectionsJson(const RecognitionResult& result, const std::vector
       for (int c = 0; c < 4; ++c) pose.push_back(d.pose(r, c));
     }
     const Verification& v = d.verification;
-    return json{{"model", d.model},
+    json j{{"model", d.model},
                 {"model_index", d.model_index},
                 {"pose", pose},
                 {"score", d.score},
@@ -169,6 +169,11 @@ nlohmann::json DetectionsJson(const RecognitionResult& result, const std::vector
                   {"mean_nn_distance", v.mean_nn_distance},
                   {"explained", v.explained},
                   {"clutter", v.clutter}}}};
+    if (d.view >= 0) {  // the global strategy: which rendered view matched
+      j["view"] = d.view;
+      j["descriptor_distance"] = d.descriptor_distance;
+    }
+    return j;
   };
   json out;
   out["convention"] = "p_scene = pose * [p_model; 1]; pose is 4x4 row-major; metres";
@@ -179,7 +184,8 @@ nlohmann::json DetectionsJson(const RecognitionResult& result, const std::vector
                           {"centroid", {m.centroid.x(), m.centroid.y(), m.centroid.z()}},
                           {"surface_points", m.surface.size()},
                           {"keypoints", m.keypoints.size()},
-                          {"descriptors", m.descriptors.NumValid()}});
+                          {"descriptors", m.descriptors.NumValid()},
+                          {"views", m.views.size()}});
   }
   out["models"] = model_list;
   out["detections"] = json::array();
@@ -188,7 +194,8 @@ nlohmann::json DetectionsJson(const RecognitionResult& result, const std::vector
   for (const Detection& d : result.rejected) out["rejected"].push_back(one(d));
   out["scene"] = {{"points", result.scene_points},
                   {"keypoints", result.scene_keypoints},
-                  {"descriptors", result.scene_descriptors}};
+                  {"descriptors", result.scene_descriptors},
+                  {"clusters", result.scene_clusters}};
   out["correspondences"] = result.correspondences;
   out["warnings"] = result.warnings;
   out["time_s"] = {{"total", result.time_s},

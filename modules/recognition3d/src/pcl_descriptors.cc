@@ -3,6 +3,8 @@
 // as search surface.
 #include "pcl_descriptors.h"
 
+#include "pcl_convert.h"
+
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -11,33 +13,9 @@
 #include <pcl/console/print.h>
 #include <pcl/features/fpfh_omp.h>
 #include <pcl/features/shot_omp.h>
-#include <pcl/point_cloud.h>
-#include <pcl/point_types.h>
 
 namespace percept::recognition3d::internal {
 namespace {
-
-pcl::PointCloud<pcl::PointXYZ>::Ptr ToPcl(const Eigen::Matrix3Xf& points) {
-  pcl::PointCloud<pcl::PointXYZ>::Ptr cloud(new pcl::PointCloud<pcl::PointXYZ>);
-  cloud->resize(static_cast<size_t>(points.cols()));
-  for (Eigen::Index i = 0; i < points.cols(); ++i) {
-    (*cloud)[static_cast<size_t>(i)].getVector3fMap() = points.col(i);
-  }
-  cloud->width = static_cast<uint32_t>(points.cols());
-  cloud->height = 1;
-  return cloud;
-}
-
-pcl::PointCloud<pcl::Normal>::Ptr NormalsToPcl(const Eigen::Matrix3Xf& normals) {
-  pcl::PointCloud<pcl::Normal>::Ptr cloud(new pcl::PointCloud<pcl::Normal>);
-  cloud->resize(static_cast<size_t>(normals.cols()));
-  for (Eigen::Index i = 0; i < normals.cols(); ++i) {
-    (*cloud)[static_cast<size_t>(i)].getNormalVector3fMap() = normals.col(i);
-  }
-  cloud->width = static_cast<uint32_t>(normals.cols());
-  cloud->height = 1;
-  return cloud;
-}
 
 // A histogram is usable when finite and not all zero.
 bool Usable(const float* h, int n) {

@@ -1,5 +1,6 @@
 #include "percept/recognition3d/recognizer.h"
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <chrono>
@@ -16,6 +17,7 @@
 #include "percept/cloud/kdtree.h"
 #include "percept/cloud/normals.h"
 #include "percept/cloud/registration.h"
+#include "percept/cloud/segment.h"
 #include "percept/core/parallel.h"
 #include "percept/core/strings.h"
 #include "percept/geometry/similarity.h"
@@ -359,6 +361,293 @@ std::vector<int> GlobalVerification(const std::vector<Hypothesis>& hyps, std::ve
 }
 
 
+// ICP of the scene around `pose` (model local -> scene local) onto the
+// model's surface, then the verification terms; the detection's pose in
+// world coordinates. Shared by both strategies.
+// With `segment` (the global strategy: the scene points of one cluster, in
+// scene local coordinates) ICP aligns those, from coarse to fine (the pose
+// may be some 20 degrees off); else the scene around the pose, within the
+// consensus size of the posed model.
+Hypothesis RefineAndVerify(const Model& model, int model_index, Eigen::Matrix4d pose,
+                           const cloud::KdTree& model_tree, const PreparedScene& scene,
+                           const RangeImage* range_image, const Eigen::Vector3d& viewpoint_local,
+                           const Resolved& res, const RecognitionOptions& options,
+                           const Eigen::Matrix3Xd* segment = nullptr) {
+  const Eigen::Vector3d centroid_local = model.centroid - model.surface.origin;
+  double icp_fitness = 0, icp_rmse = 0;
+  if (options.refine_icp && segment != nullptr && segment->cols() >= 3) {
+    PointSet crop;
+    crop.positions = *segment;
+    PointSet target;
+    target.positions = model.surface.positions;
+    target.normals = model.surface.normals;
+    cloud::IcpOptions io;
+    io.method = cloud::IcpMethod::kPointToPlane;
+    io.kernel = cloud::RobustKernel::kTukey;
+    io.max_correspondence_distance = 2 * res.inlier;
+    io.voxel_levels = {model.diameter / 10, model.diameter / 20, 0};
+    io.max_iterations = options.icp_iterations;
+    io.min_fitness = 0;
+    io.threads = 1;
+    auto icp = cloud::Icp(crop, target, pose.inverse(), io);
+    if (icp.ok()) {
+      pose = icp->transformation.inverse();
+      icp_fitness = icp->fitness;
+      icp_rmse = icp->inlier_rmse;
+    }
+  } else if (options.refine_icp) {
+    // The scene around the hypothesis (within a diameter of its centre).
+    const Eigen::Vector3d centre =
+        pose.topLeftCorner<3, 3>() * centroid_local + pose.topRightCorner<3, 1>();
+    std::vector<int> ball, near;
+    std::vector<double> d2;
+    scene.tree.Radius(centre, model.diameter, &ball, &d2);
+    // Of those, the ones within the consensus size of the posed model.
+    const Eigen::Matrix3d rt = pose.topLeftCorner<3, 3>().transpose();
+    const Eigen::Vector3d t = pose.topRightCorner<3, 1>();
+    const double reach2 = res.consensus * res.consensus;
+    // At most about 8000 of them (ICP needs no more; dense scans hold
+    // tens of thousands within a diameter).
+    const size_t crop_stride = std::max<size_t>(1, ball.size() / 8000);
+    for (size_t b = 0; b < ball.size(); b += crop_stride) {
+      const int q = ball[b];
+      double nn2 = 0;
+      if (model_tree.Nearest(rt * (scene.cloud.positions.col(q) - t), reach2, &nn2) >= 0) {
+        near.push_back(q);
+      }
+    }
+    if (near.size() >= 3) {
+      // Scene onto model: every scene point of the instance has its
+      // counterpart on the (complete) model, while the model's hidden
+      // side has none in the scene and would pull a model-onto-scene
+      // ICP off; Tukey's kernel drops the crop's background.
+      PointSet crop;
+      crop.positions.resize(3, static_cast<Eigen::Index>(near.size()));
+      for (size_t k = 0; k < near.size(); ++k) {
+        crop.positions.col(static_cast<Eigen::Index>(k)) = scene.cloud.positions.col(near[k]);
+      }
+      PointSet target;
+      target.positions = model.surface.positions;
+      target.normals = model.surface.normals;
+      cloud::IcpOptions io;
+      io.method = cloud::IcpMethod::kPointToPlane;
+      io.kernel = cloud::RobustKernel::kTukey;
+      io.max_correspondence_distance = 2 * res.inlier;
+      io.voxel_levels = {res.consensus / 2, 0};
+      io.max_iterations = options.icp_iterations;
+      io.min_fitness = 0;
+      io.threads = 1;
+      auto icp = cloud::Icp(crop, target, pose.inverse(), io);
+      if (icp.ok()) {
+        pose = icp->transformation.inverse();
+        icp_fitness = icp->fitness;
+        icp_rmse = icp->inlier_rmse;
+      }
+    }
+  }
+  Hypothesis h = Verify(model, pose, scene, range_image, viewpoint_local, res.inlier,
+                        model.diameter / 8, res.diameter / 10);
+  Detection& d = h.detection;
+  d.model = model.name;
+  d.model_index = model_index;
+  d.icp_fitness = icp_fitness;
+  d.icp_rmse = icp_rmse;
+  // World coordinates: p_scene_world = R (p_model_world - model origin)
+  // + t + scene origin.
+  d.pose = pose;
+  d.pose.topRightCorner<3, 1>() +=
+      scene.cloud.origin - pose.topLeftCorner<3, 3>() * model.surface.origin;
+  d.passed = d.verification.support >= options.min_support &&
+             d.verification.violation <= options.max_violation;
+  return h;
+}
+
+// One hypothesis per instance: of `model_hyps` (those flagged in `ok`) whose
+// poses agree (5 degrees, a tenth of the diameter), the best supported goes
+// into `hyps`.
+void AddDistinct(std::vector<Hypothesis>* model_hyps, const std::vector<char>& ok,
+                 const Model& model, std::vector<Hypothesis>* hyps) {
+  std::vector<size_t> order;
+  for (size_t hi = 0; hi < model_hyps->size(); ++hi) {
+    if (ok[hi]) order.push_back(hi);
+  }
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
+    return (*model_hyps)[a].detection.verification.supported >
+           (*model_hyps)[b].detection.verification.supported;
+  });
+  for (size_t hi : DistinctPoses(
+           order, [&](size_t i) -> const Eigen::Matrix4d& { return (*model_hyps)[i].detection.pose; },
+           model.diameter, model.centroid, 5.0, 0.1)) {
+    hyps->push_back(std::move((*model_hyps)[hi]));
+  }
+}
+
+// A cluster's (or a view's) global descriptor, with its normals estimated
+// here the same way for both (20 neighbours within 3 voxels, facing the
+// viewpoint, in local coordinates): a scan's normals and a CAD model's exact
+// ones would otherwise differ by the scan's noise.
+StatusOr<Eigen::VectorXf> DescribeGlobally(PointSet cloud, GlobalDescriptorType type,
+                                           const Eigen::Vector3d& viewpoint, double voxel) {
+  cloud::NormalOptions no;
+  no.k = 20;
+  no.radius = 3 * voxel;
+  no.viewpoint = viewpoint + cloud.origin;
+  no.threads = 1;
+  PERCEPT_RETURN_IF_ERROR(cloud::EstimateNormals(&cloud, no));
+  PointSet finite = cloud::RemoveNonFinite(cloud);
+  return ComputeGlobalDescriptor(finite, type, viewpoint);
+}
+
+// The principal direction, in the plane spanned by e1 and e2, of `points`
+// (columns) around `centre`: its angle from e1, and the ratio of the minor
+// to the major spread (1: round).
+std::pair<double, double> PrincipalAngle(const Eigen::Matrix3Xd& points, const Eigen::Vector3d& centre,
+                                         const Eigen::Vector3d& e1, const Eigen::Vector3d& e2) {
+  Eigen::Matrix2d cov = Eigen::Matrix2d::Zero();
+  for (Eigen::Index i = 0; i < points.cols(); ++i) {
+    const Eigen::Vector3d d = points.col(i) - centre;
+    const Eigen::Vector2d q(d.dot(e1), d.dot(e2));
+    cov += q * q.transpose();
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(cov);
+  const Eigen::Vector2d major = eig.eigenvectors().col(1);
+  const double ratio = eig.eigenvalues()(1) > 0 ? eig.eigenvalues()(0) / eig.eigenvalues()(1) : 1.0;
+  return {std::atan2(major.y(), major.x()), ratio};
+}
+
+// The global strategy's hypotheses (see RecognitionOptions): TableTop
+// clusters of the scene surface, their global descriptors against every
+// model's views, poses from the nearest views, then RefineAndVerify.
+Status GlobalHypotheses(const std::vector<Model>& models, const PreparedScene& scene,
+                        const RangeImage* range_image, const Eigen::Vector3d& viewpoint_local,
+                        const Resolved& res, const RecognitionOptions& options,
+                        RecognitionResult* result, std::vector<Hypothesis>* hyps) {
+  for (const Model& m : models) {
+    if (m.views.empty() || m.view_descriptor != models[0].view_descriptor) {
+      return InvalidArgument("recognition: model '" + m.name +
+                             "' has no rendered views of the global descriptor (BuildModelViews)");
+    }
+  }
+  const auto scene_start = Clock::now();
+  const double voxel = models[0].options.voxel;
+  cloud::TableTopOptions tt;
+  tt.plane.distance = options.table_distance > 0 ? options.table_distance : 2 * voxel;
+  tt.plane.seed = options.seed;
+  tt.clusters.tolerance = options.cluster_tolerance > 0 ? options.cluster_tolerance : 2.5 * voxel;
+  tt.clusters.min_size = 30;
+  tt.min_height = tt.plane.distance;
+  tt.max_height = 2 * res.diameter;
+  tt.viewpoint = viewpoint_local + scene.surface.origin;
+  tt.table_gap = std::max(tt.table_gap, 4 * tt.clusters.tolerance);
+  PERCEPT_ASSIGN_OR_RETURN(const cloud::Segmentation seg, cloud::TableTop(scene.surface, tt));
+  // Clusters that could be one of the models (not more than 1.5 diameters
+  // across) and their descriptors.
+  struct Cluster {
+    PointSet cloud;
+    Eigen::Vector3d centroid;
+    Eigen::VectorXf descriptor;
+  };
+  std::vector<Cluster> clusters;
+  for (const std::vector<int>& object : seg.objects) {
+    Cluster c;
+    c.cloud.positions.resize(3, static_cast<Eigen::Index>(object.size()));
+    c.cloud.normals.resize(3, static_cast<Eigen::Index>(object.size()));
+    for (size_t k = 0; k < object.size(); ++k) {
+      c.cloud.positions.col(static_cast<Eigen::Index>(k)) = scene.surface.positions.col(object[k]);
+      c.cloud.normals.col(static_cast<Eigen::Index>(k)) = scene.surface.normals.col(object[k]);
+    }
+    if (CloudDiameter(c.cloud) > 1.5 * res.diameter) continue;
+    StatusOr<Eigen::VectorXf> d =
+        DescribeGlobally(c.cloud, models[0].view_descriptor, viewpoint_local, voxel);
+    if (!d.ok()) continue;
+    c.centroid = c.cloud.positions.rowwise().mean();
+    c.descriptor = std::move(d).value();
+    clusters.push_back(std::move(c));
+  }
+  result->scene_clusters = clusters.size();
+  result->time_scene_s += Seconds(scene_start);
+
+  for (size_t mi = 0; mi < models.size(); ++mi) {
+    const Model& model = models[mi];
+    const auto match_start = Clock::now();
+    // Per cluster, the nearest valid views (L1 between the histograms).
+    struct Candidate {
+      size_t cluster;
+      size_t view;
+      double distance;
+      Eigen::Matrix4d pose;  // model local -> scene local
+    };
+    std::vector<Candidate> candidates;
+    for (size_t ci = 0; ci < clusters.size(); ++ci) {
+      std::vector<std::pair<double, size_t>> nearest;
+      for (size_t v = 0; v < model.views.size(); ++v) {
+        if (!model.view_valid[v]) continue;
+        nearest.emplace_back((model.view_descriptors.col(static_cast<Eigen::Index>(v)) -
+                              clusters[ci].descriptor)
+                                 .lpNorm<1>(),
+                             v);
+      }
+      const size_t k = std::min<size_t>(nearest.size(), static_cast<size_t>(options.global_candidates));
+      std::partial_sort(nearest.begin(), nearest.begin() + static_cast<std::ptrdiff_t>(k), nearest.end());
+      for (size_t n = 0; n < k; ++n) {
+        const ModelView& view = model.views[nearest[n].second];
+        const PointSet posed = ViewCloud(model.surface, view);
+        const Eigen::Vector3d view_centroid = posed.positions.rowwise().mean();
+        // The view's rotation turned from its line of sight onto the
+        // cluster's.
+        const Eigen::Matrix3d rv = view.cam_from_model.topLeftCorner<3, 3>();
+        const Eigen::Vector3d sight_view =
+            (rv * (view_centroid - view.camera)).normalized();
+        const Eigen::Vector3d sight = (clusters[ci].centroid - viewpoint_local).normalized();
+        const Eigen::Matrix3d r0 = Eigen::Quaterniond::FromTwoVectors(sight_view, sight).toRotationMatrix() * rv;
+        // The roll about the line of sight from the principal axes.
+        const Eigen::Vector3d e1 = sight.unitOrthogonal(), e2 = sight.cross(e1);
+        const Eigen::Matrix3Xd turned = r0 * posed.positions;
+        const auto [view_angle, view_round] = PrincipalAngle(turned, r0 * view_centroid, e1, e2);
+        const auto [scene_angle, scene_round] =
+            PrincipalAngle(clusters[ci].cloud.positions, clusters[ci].centroid, e1, e2);
+        std::vector<double> rolls;
+        if (std::max(view_round, scene_round) > 0.8) {
+          for (int r = 0; r < 8; ++r) rolls.push_back(r * M_PI / 4);
+        } else {
+          rolls = {scene_angle - view_angle, scene_angle - view_angle + M_PI};
+        }
+        for (double roll : rolls) {
+          const Eigen::Matrix3d r = Eigen::AngleAxisd(roll, sight).toRotationMatrix() * r0;
+          Candidate c{ci, nearest[n].second, nearest[n].first, Eigen::Matrix4d::Identity()};
+          c.pose.topLeftCorner<3, 3>() = r;
+          c.pose.topRightCorner<3, 1>() = clusters[ci].centroid - r * view_centroid;
+          candidates.push_back(c);
+        }
+      }
+    }
+    result->correspondences.push_back(candidates.size());
+    result->time_match_s += Seconds(match_start);
+
+    const auto hyp_start = Clock::now();
+    const cloud::KdTree model_tree(model.surface.positions);
+    std::vector<Hypothesis> model_hyps(candidates.size());
+    std::vector<char> ok(candidates.size(), 0);
+    const int workers = ResolveThreads(options.threads, candidates.size());
+    PERCEPT_RETURN_IF_ERROR(ParallelFor(candidates.size(), workers, [&](size_t i, int) {
+      if (IsCancelled(options.cancelled)) return Cancelled("recognition cancelled");
+      const Candidate& c = candidates[i];
+      Hypothesis h = RefineAndVerify(model, static_cast<int>(mi), c.pose, model_tree, scene,
+                                     range_image, viewpoint_local, res, options,
+                                     &clusters[c.cluster].cloud.positions);
+      h.detection.correspondences = static_cast<size_t>(clusters[c.cluster].cloud.size());
+      h.detection.view = static_cast<int>(c.view);
+      h.detection.descriptor_distance = c.distance;
+      model_hyps[i] = std::move(h);
+      ok[i] = 1;
+      return Status::Ok();
+    }));
+    AddDistinct(&model_hyps, ok, model, hyps);
+    result->time_hypotheses_s += Seconds(hyp_start);
+  }
+  return Status::Ok();
+}
+
 // Flips each normal to point away from the centroid of the points around it
 // (the 3 x 3 x 3 cells of size `cell` around its own): outward on objects.
 void OrientOutward(PointSet* cloud, double cell) {
@@ -457,6 +746,14 @@ Status RecognitionOptions::Check() const {
     return InvalidArgument("recognition: overlap_weight and clutter_weight must be finite and >= 0");
   }
   if (threads < 0) return InvalidArgument("recognition: threads must be >= 0 (0 = all cores)");
+  PERCEPT_RETURN_IF_ERROR(length("table_distance", table_distance));
+  PERCEPT_RETURN_IF_ERROR(length("cluster_tolerance", cluster_tolerance));
+  if (global_candidates < 1) return InvalidArgument("recognition: global_candidates must be >= 1");
+  if (strategy == Strategy::kGlobal && !viewpoint) {
+    return InvalidArgument(
+        "recognition: the global strategy needs the sensor's viewpoint (its views are what a "
+        "sensor sees); give it, or use the local strategy");
+  }
   return Status::Ok();
 }
 
@@ -547,6 +844,32 @@ StatusOr<Model> BuildModel(const std::string& name, const PointSet& points,
         std::to_string(dop.min_neighbors) + " within it at 3 keypoints)");
   }
   return model;
+}
+
+Status BuildModelViews(Model* model, const ViewOptions& views, GlobalDescriptorType type,
+                       int threads) {
+  const Eigen::Vector3d centroid_local = model->centroid - model->surface.origin;
+  PERCEPT_ASSIGN_OR_RETURN(model->views,
+                           RenderViews(model->surface, centroid_local, model->diameter, views));
+  const size_t n = model->views.size();
+  model->view_descriptor = type;
+  model->view_descriptors.setZero(GlobalDescriptorSize(type), static_cast<Eigen::Index>(n));
+  model->view_valid.assign(n, 0);
+  PERCEPT_RETURN_IF_ERROR(ParallelFor(n, ResolveThreads(threads, n), [&](size_t v, int) {
+    const ModelView& view = model->views[v];
+    StatusOr<Eigen::VectorXf> d =
+        DescribeGlobally(ViewCloud(model->surface, view), type, view.camera, model->options.voxel);
+    if (d.ok()) {
+      model->view_descriptors.col(static_cast<Eigen::Index>(v)) = *d;
+      model->view_valid[v] = 1;
+    }
+    return Status::Ok();
+  }));
+  if (std::find(model->view_valid.begin(), model->view_valid.end(), 1) == model->view_valid.end()) {
+    return FailedPrecondition("model '" + model->name + "': none of its " + std::to_string(n) +
+                              " views could be described (too few points per view?)");
+  }
+  return Status::Ok();
 }
 
 double CentreError(const Eigen::Matrix4d& estimate, const Eigen::Matrix4d& truth,
@@ -642,17 +965,20 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
   // sampling than the model's).
   PERCEPT_ASSIGN_OR_RETURN(scene.surface,
                            cloud::VoxelDownsample(scene.cloud, models[0].options.voxel));
-  PERCEPT_ASSIGN_OR_RETURN(scene.keypoints, DetectKeypoints(scene.surface, ko));
-  PERCEPT_ASSIGN_OR_RETURN(
-      scene.keypoints,
-      DropFlatKeypoints(scene.surface, scene.keypoints, models[0].options.descriptor_radius / 2,
-                        models[0].options.min_surface_variation, options.threads));
-  DescriptorOptions dop;
-  dop.type = models[0].descriptors.type;
-  dop.radius = models[0].options.descriptor_radius;
-  dop.threads = options.threads;
-  PERCEPT_ASSIGN_OR_RETURN(scene.descriptors,
-                           ComputeDescriptors(scene.surface, scene.keypoints, dop));
+  const bool global = options.strategy == RecognitionOptions::Strategy::kGlobal;
+  if (!global) {
+    PERCEPT_ASSIGN_OR_RETURN(scene.keypoints, DetectKeypoints(scene.surface, ko));
+    PERCEPT_ASSIGN_OR_RETURN(
+        scene.keypoints,
+        DropFlatKeypoints(scene.surface, scene.keypoints, models[0].options.descriptor_radius / 2,
+                          models[0].options.min_surface_variation, options.threads));
+    DescriptorOptions dop;
+    dop.type = models[0].descriptors.type;
+    dop.radius = models[0].options.descriptor_radius;
+    dop.threads = options.threads;
+    PERCEPT_ASSIGN_OR_RETURN(scene.descriptors,
+                             ComputeDescriptors(scene.surface, scene.keypoints, dop));
+  }
   result.scene_keypoints = scene.keypoints.size();
   result.scene_descriptors = scene.descriptors.NumValid();
   result.time_scene_s = Seconds(scene_start);
@@ -674,7 +1000,11 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
   }
 
   std::vector<Hypothesis> hyps;
-  for (size_t mi = 0; mi < models.size(); ++mi) {
+  if (global) {
+    PERCEPT_RETURN_IF_ERROR(GlobalHypotheses(models, scene, range_image ? &*range_image : nullptr,
+                                             viewpoint_local, res, options, &result, &hyps));
+  }
+  for (size_t mi = 0; mi < models.size() && !global; ++mi) {
     const Model& model = models[mi];
     const auto match_start = Clock::now();
     MatchOptions mo = options.matching;
@@ -778,93 +1108,16 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
     PERCEPT_RETURN_IF_ERROR(ParallelFor(ranked.size(), workers, [&](size_t hi, int) {
       if (IsCancelled(options.cancelled)) return Cancelled("recognition cancelled");
       const Fit& fit = fits[ranked[hi]];
-      Eigen::Matrix4d pose = fit.pose;  // model local -> scene local
-      double icp_fitness = 0, icp_rmse = 0;
-      if (options.refine_icp) {
-        // The scene around the hypothesis (within a diameter of its centre).
-        const Eigen::Vector3d centre =
-            pose.topLeftCorner<3, 3>() * centroid_local + pose.topRightCorner<3, 1>();
-        std::vector<int> ball, near;
-        std::vector<double> d2;
-        scene.tree.Radius(centre, model.diameter, &ball, &d2);
-        // Of those, the ones within the consensus size of the posed model.
-        const Eigen::Matrix3d rt = pose.topLeftCorner<3, 3>().transpose();
-        const Eigen::Vector3d t = pose.topRightCorner<3, 1>();
-        const double reach2 = res.consensus * res.consensus;
-        // At most about 8000 of them (ICP needs no more; dense scans hold
-        // tens of thousands within a diameter).
-        const size_t crop_stride = std::max<size_t>(1, ball.size() / 8000);
-        for (size_t b = 0; b < ball.size(); b += crop_stride) {
-          const int q = ball[b];
-          double nn2 = 0;
-          if (model_tree.Nearest(rt * (scene.cloud.positions.col(q) - t), reach2, &nn2) >= 0) {
-            near.push_back(q);
-          }
-        }
-        if (near.size() >= 3) {
-          // Scene onto model: every scene point of the instance has its
-          // counterpart on the (complete) model, while the model's hidden
-          // side has none in the scene and would pull a model-onto-scene
-          // ICP off; Tukey's kernel drops the crop's background.
-          PointSet crop;
-          crop.positions.resize(3, static_cast<Eigen::Index>(near.size()));
-          for (size_t k = 0; k < near.size(); ++k) {
-            crop.positions.col(static_cast<Eigen::Index>(k)) = scene.cloud.positions.col(near[k]);
-          }
-          PointSet target;
-          target.positions = model.surface.positions;
-          target.normals = model.surface.normals;
-          cloud::IcpOptions io;
-          io.method = cloud::IcpMethod::kPointToPlane;
-          io.kernel = cloud::RobustKernel::kTukey;
-          io.max_correspondence_distance = 2 * res.inlier;
-          io.voxel_levels = {res.consensus / 2, 0};
-          io.max_iterations = options.icp_iterations;
-          io.min_fitness = 0;
-          io.threads = 1;
-          auto icp = cloud::Icp(crop, target, pose.inverse(), io);
-          if (icp.ok()) {
-            pose = icp->transformation.inverse();
-            icp_fitness = icp->fitness;
-            icp_rmse = icp->inlier_rmse;
-          }
-        }
-      }
-      Hypothesis h = Verify(model, pose, scene, range_image ? &*range_image : nullptr,
-                            viewpoint_local, res.inlier, model.diameter / 8, res.diameter / 10);
-      Detection& d = h.detection;
-      d.model = model.name;
-      d.model_index = static_cast<int>(mi);
-      d.correspondences = fit.size;
-      d.ransac_inliers = fit.inliers;
-      d.icp_fitness = icp_fitness;
-      d.icp_rmse = icp_rmse;
-      // World coordinates: p_scene_world = R (p_model_world - model origin)
-      // + t + scene origin.
-      d.pose = pose;
-      d.pose.topRightCorner<3, 1>() +=
-          scene.cloud.origin - pose.topLeftCorner<3, 3>() * model.surface.origin;
-      d.passed = d.verification.support >= options.min_support &&
-                 d.verification.violation <= options.max_violation;
+      Hypothesis h = RefineAndVerify(model, static_cast<int>(mi), fit.pose, model_tree, scene,
+                                     range_image ? &*range_image : nullptr, viewpoint_local, res,
+                                     options);
+      h.detection.correspondences = fit.size;
+      h.detection.ransac_inliers = fit.inliers;
       model_hyps[hi] = std::move(h);
       ok[hi] = 1;
       return Status::Ok();
     }));
-    // One hypothesis per instance: of poses that agree (5 degrees, a tenth of
-    // the diameter) the best supported stays.
-    std::vector<size_t> order;
-    for (size_t hi = 0; hi < ranked.size(); ++hi) {
-      if (ok[hi]) order.push_back(hi);
-    }
-    std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) {
-      return model_hyps[a].detection.verification.supported >
-             model_hyps[b].detection.verification.supported;
-    });
-    for (size_t hi : DistinctPoses(
-             order, [&](size_t i) -> const Eigen::Matrix4d& { return model_hyps[i].detection.pose; },
-             model.diameter, model.centroid, 5.0, 0.1)) {
-      hyps.push_back(std::move(model_hyps[hi]));
-    }
+    AddDistinct(&model_hyps, ok, model, &hyps);
     result.time_hypotheses_s += Seconds(hyp_start);
   }
 

@@ -1,7 +1,7 @@
 // recognize_3d: a scene cloud + model files -> detections.json (model, 4x4
 // model -> scene pose, score, inliers, verification terms) and
 // scene_detections.ply (the scene in grey, each detection's posed model in
-// a colour). The local pipeline of percept/recognition3d/recognizer.h.
+// a colour). The local or global strategy of percept/recognition3d/recognizer.h.
 #include <spdlog/spdlog.h>
 
 #include <filesystem>
@@ -54,6 +54,24 @@ Status Run(pipeline::StageContext& ctx) {
     PERCEPT_ASSIGN_OR_RETURN(models, recognition3d::BuildModels(files, units, mo, &warnings));
   }
   recognition3d::RecognitionOptions ro;
+  if (p["method"] == "global") {
+    // Segmentation first: every model's views are rendered and described
+    // here (a library holds the local descriptors only).
+    ro.strategy = recognition3d::RecognitionOptions::Strategy::kGlobal;
+    ro.global_candidates = static_cast<int>(p["global_candidates"]);
+    if (p["orientation"] == "outward") {
+      return InvalidArgument(
+          "recognize_3d: method global needs the sensor's viewpoint (orientation: viewpoint); "
+          "its rendered views are what a sensor sees");
+    }
+    recognition3d::ViewOptions vo;
+    vo.subdivisions = static_cast<int>(p["view_subdivisions"]);
+    PERCEPT_ASSIGN_OR_RETURN(const recognition3d::GlobalDescriptorType type,
+                             recognition3d::GlobalDescriptorTypeFromName(p["global_descriptor"]));
+    for (recognition3d::Model& m : models) {
+      PERCEPT_RETURN_IF_ERROR(recognition3d::BuildModelViews(&m, vo, type, ctx.threads()));
+    }
+  }
   if (p["orientation"] == "outward") {
     ro.viewpoint.reset();
   } else {
@@ -93,6 +111,7 @@ Status Run(pipeline::StageContext& ctx) {
   m["hypotheses"] = result.detections.size() + result.rejected.size();
   m["scene_points"] = result.scene_points;
   m["scene_keypoints"] = result.scene_keypoints;
+  m["scene_clusters"] = result.scene_clusters;
   m["correspondences"] = result.correspondences;
   m["time_s"] = doc["time_s"];
   json found = json::array();
@@ -107,10 +126,10 @@ pipeline::StageDef Recognize3dStage() {
   pipeline::StageDef def;
   def.type = "recognize_3d";
   def.module = "recognition3d";
-  def.version = 1;
+  def.version = 2;  // 2: method global
   def.summary =
-      "rigid models in a scene cloud: keypoints, local descriptors, geometric consistency, "
-      "RANSAC + ICP poses, hypothesis verification";
+      "rigid models in a scene cloud: keypoints and local descriptors (or segmentation and "
+      "global descriptors against rendered views), ICP poses, hypothesis verification";
   def.params = {
       ParamSpec::Path("models", pipeline::PathKind::kExistingPath).Required().Doc(
           "a model file, a folder of them (meshes .ply .obj .stl .off; clouds .ply .pcd .xyz), "
@@ -148,6 +167,15 @@ pipeline::StageDef Recognize3dStage() {
       ParamSpec::Bool("global_verification", true).Doc(
           "keep the jointly best subset (explained points against overlap and clutter)"),
       ParamSpec::Bool("ply", true).Doc("write scene_detections.ply"),
+      ParamSpec::Enum("method", "local", {"local", "global"}).Doc(
+          "local: keypoints and local descriptors; global: segmentation first (table plane, "
+          "clusters above it), one global descriptor per cluster against rendered model views"),
+      ParamSpec::Enum("global_descriptor", "vfh", {"vfh"}).Doc(
+          "method global: the cluster descriptor (VFH, 308 bins)"),
+      ParamSpec::Int("view_subdivisions", 1).Range(0, 3).Doc(
+          "method global: views on an icosahedron subdivided this often (0: 12, 1: 42, 2: 162)"),
+      ParamSpec::Int("global_candidates", 8).Range(1, 100).Doc(
+          "method global: nearest views per model and cluster that become hypotheses"),
   };
   def.params[10].default_value = json::array({0.0, 0.0, 0.0});
   def.inputs = {{"cloud", true, "the scene (load_cloud / filter)"}};

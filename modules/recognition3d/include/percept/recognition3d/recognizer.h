@@ -58,6 +58,7 @@
 #include "percept/core/point_set.h"
 #include "percept/core/status.h"
 #include "percept/recognition3d/descriptors.h"
+#include "percept/recognition3d/global.h"
 #include "percept/recognition3d/keypoints.h"
 
 namespace percept::recognition3d {
@@ -87,6 +88,13 @@ struct Model {
   double diameter = 0;         // largest distance between two surface points (approx.)
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();  // of the surface, model coordinates
   ModelOptions options;        // with every 0 resolved
+  // The global strategy's (BuildModelViews): partial views rendered around
+  // the model and one global descriptor per view (a column each; views too
+  // small to describe are flagged invalid).
+  std::vector<ModelView> views;
+  Eigen::MatrixXf view_descriptors;
+  std::vector<char> view_valid;
+  GlobalDescriptorType view_descriptor = GlobalDescriptorType::kVfh;
 };
 
 // An estimate of a cloud's diameter: the longest distance from the point
@@ -99,7 +107,28 @@ double CloudDiameter(const PointSet& cloud);
 StatusOr<Model> BuildModel(const std::string& name, const PointSet& points,
                            const ModelOptions& options);
 
+// Renders `model`'s views (on its surface, at its density) and describes
+// each; needed by the global strategy.
+Status BuildModelViews(Model* model, const ViewOptions& views, GlobalDescriptorType type,
+                       int threads = 0);
+
 struct RecognitionOptions {
+  // kLocal: keypoints, local descriptors, correspondence grouping (1.-5.
+  // above). kGlobal, segmentation first: the scene (at the model voxel) is
+  // cut by the TableTop recipe (the dominant plane, then Euclidean clusters
+  // above it, of table_distance and cluster_tolerance); each cluster's
+  // global descriptor is matched against every model's views (L1), and the
+  // global_candidates nearest views per model give poses: the view's
+  // rotation turned onto the cluster's line of sight, the roll about it from
+  // the principal axes of both in the image plane (both senses; eight rolls
+  // when the outline is nearly round), the view's centroid onto the
+  // cluster's. ICP and verification (6., 7.) are shared. Models need views
+  // (BuildModelViews); the scene needs its viewpoint.
+  enum class Strategy { kLocal, kGlobal };
+  Strategy strategy = Strategy::kLocal;
+  int global_candidates = 8;         // nearest views per model and cluster
+  double table_distance = 0;         // 0: 2 model voxels
+  double cluster_tolerance = 0;      // 0: 2.5 model voxels
   double scene_voxel = 0;            // 0: no downsampling of the scene
   int normal_neighbors = 10;         // scene normals (kNN)
   // The sensor, in scene coordinates (a Kinect or scanner frame: the origin).
@@ -149,8 +178,10 @@ struct Detection {
   int model_index = 0;
   Eigen::Matrix4d pose = Eigen::Matrix4d::Identity();  // p_scene = pose * p_model
   double score = 0;          // supported / facing, in [0, 1]
-  size_t correspondences = 0;  // in its cluster
+  size_t correspondences = 0;  // in its cluster (global: the scene cluster's points)
   size_t ransac_inliers = 0;
+  int view = -1;             // global: the model view whose descriptor matched
+  double descriptor_distance = 0;  // global: L1 distance of that match
   double icp_fitness = 0;   // of the scene crop around the hypothesis, onto the model
   double icp_rmse = 0;
   Verification verification;
@@ -164,6 +195,7 @@ struct RecognitionResult {
   size_t scene_points = 0;
   size_t scene_keypoints = 0;
   size_t scene_descriptors = 0;       // valid ones
+  size_t scene_clusters = 0;          // global strategy: TableTop clusters described
   std::vector<size_t> correspondences;  // per model
   std::vector<std::string> warnings;  // e.g. a scene in other units than the models
   double time_s = 0;

@@ -1,0 +1,69 @@
+// The global (segmentation-first) side of recognition: partial views of a
+// model rendered from a tessellated sphere of viewpoints, and one global
+// descriptor per view or per scene cluster.
+//
+//   vfh  viewpoint feature histogram (Rusu et al. 2010): 308 bins, the
+//        FPFH-style angles of every point's normal against the cluster's
+//        centroid and mean normal, plus the angle to the viewing direction.
+//        Invariant to a roll about the viewing direction, not to the view.
+//        Through PCL's VFHEstimation (src/pcl_global_descriptors.cc).
+// (ESF and CVFH are not built yet. PCL's ESFEstimation seeds the C library's
+// global rand() from the clock, so its results change from run to run and
+// race between threads: it needs our own implementation.)
+//
+// Views: a camera on each vertex of an icosahedron subdivided
+// `subdivisions` times (12, 42, 162 ... viewpoints) at `distance` model
+// diameters from the centroid, looking at it. A z-buffer of the model's
+// surface points (pixels of `pixel` model diameters at the centroid's depth)
+// keeps, per pixel, the nearest point when it faces the camera: one point
+// per pixel, as a range sensor there would sample the model.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "percept/core/point_set.h"
+#include "percept/core/status.h"
+
+namespace percept::recognition3d {
+
+enum class GlobalDescriptorType { kVfh };
+
+// "vfh". InvalidArgument naming the accepted names otherwise.
+StatusOr<GlobalDescriptorType> GlobalDescriptorTypeFromName(const std::string& name);
+const char* GlobalDescriptorTypeName(GlobalDescriptorType type);
+int GlobalDescriptorSize(GlobalDescriptorType type);  // 308
+
+// One descriptor of the whole `cloud` (VFH needs its normals and the
+// viewpoint, in the cloud's local coordinates).
+// FailedPrecondition for fewer than 10 points or a histogram that is not
+// finite.
+StatusOr<Eigen::VectorXf> ComputeGlobalDescriptor(const PointSet& cloud, GlobalDescriptorType type,
+                                                  const Eigen::Vector3d& viewpoint);
+
+struct ViewOptions {
+  int subdivisions = 1;          // 0: 12 views, 1: 42, 2: 162
+  double distance = 3.0;         // camera to centroid, in model diameters (> 0.6)
+  double pixel = 0.015;          // pixel size at the centroid, in diameters
+  Status Check() const;
+};
+
+struct ModelView {
+  // p_camera = cam_from_model * [p_model; 1]: the camera looks along +z, y
+  // down, the model's centroid on the optical axis.
+  Eigen::Matrix4d cam_from_model = Eigen::Matrix4d::Identity();
+  Eigen::Vector3d camera = Eigen::Vector3d::Zero();  // its centre, model coordinates
+  std::vector<int> visible;  // indices into the rendered surface
+};
+
+// Views of `surface` (model coordinates, with normals facing outward)
+// around `centroid`, for a model of `diameter`.
+StatusOr<std::vector<ModelView>> RenderViews(const PointSet& surface, const Eigen::Vector3d& centroid,
+                                             double diameter, const ViewOptions& options);
+
+// The points of a view (a subset of `surface`, with its normals).
+PointSet ViewCloud(const PointSet& surface, const ModelView& view);
+
+}  // namespace percept::recognition3d

@@ -1,0 +1,66 @@
+// Global descriptors through PCL: VFH (VFHEstimation, with its defaults:
+// normalised bins, no size component). The only translation unit that
+// includes PCL's VFH headers.
+#include <cmath>
+#include <string>
+
+#include <pcl/features/vfh.h>
+#include <pcl/search/kdtree.h>
+
+#include "pcl_convert.h"
+#include "percept/recognition3d/global.h"
+
+namespace percept::recognition3d {
+
+StatusOr<GlobalDescriptorType> GlobalDescriptorTypeFromName(const std::string& name) {
+  if (name == "vfh") return GlobalDescriptorType::kVfh;
+  return InvalidArgument("unknown global descriptor '" + name + "' (expected vfh)");
+}
+
+const char* GlobalDescriptorTypeName(GlobalDescriptorType type) {
+  switch (type) {
+    case GlobalDescriptorType::kVfh: return "vfh";
+  }
+  return "?";
+}
+
+int GlobalDescriptorSize(GlobalDescriptorType type) {
+  switch (type) {
+    case GlobalDescriptorType::kVfh: return 308;
+  }
+  return 0;
+}
+
+StatusOr<Eigen::VectorXf> ComputeGlobalDescriptor(const PointSet& cloud, GlobalDescriptorType type,
+                                                  const Eigen::Vector3d& viewpoint) {
+  if (cloud.size() < 10) {
+    return FailedPrecondition("global descriptor: " + std::to_string(cloud.size()) +
+                              " points, need at least 10");
+  }
+  if (!cloud.HasNormals()) return InvalidArgument("global descriptor: VFH needs normals");
+  const Eigen::Matrix3Xf positions = cloud.positions.cast<float>();
+  const auto points = internal::ToPcl(positions);
+  const auto normals = internal::NormalsToPcl(cloud.normals);
+  Eigen::VectorXf out(GlobalDescriptorSize(type));
+  switch (type) {
+    case GlobalDescriptorType::kVfh: {
+      pcl::VFHEstimation<pcl::PointXYZ, pcl::Normal, pcl::VFHSignature308> vfh;
+      vfh.setInputCloud(points);
+      vfh.setInputNormals(normals);
+      vfh.setSearchMethod(pcl::search::KdTree<pcl::PointXYZ>::Ptr(new pcl::search::KdTree<pcl::PointXYZ>));
+      vfh.setViewPoint(static_cast<float>(viewpoint.x()), static_cast<float>(viewpoint.y()),
+                       static_cast<float>(viewpoint.z()));
+      pcl::PointCloud<pcl::VFHSignature308> signature;
+      vfh.compute(signature);
+      if (signature.size() != 1) return FailedPrecondition("global descriptor: VFH gave no histogram");
+      for (int b = 0; b < 308; ++b) out(b) = signature[0].histogram[b];
+      break;
+    }
+  }
+  if (!out.allFinite() || out.cwiseAbs().sum() == 0) {
+    return FailedPrecondition("global descriptor: the histogram is not finite (degenerate cloud)");
+  }
+  return out;
+}
+
+}  // namespace percept::recognition3d
