@@ -473,8 +473,11 @@ int main(int argc, char** argv) {
       ->required();
   recognize->add_option("--method", recognize_args.method,
                         "local (keypoints, local descriptors) or global (table plane, clusters, "
-                        "VFH against rendered views; needs --viewpoint x,y,z)")
+                        "VFH or ESF against rendered views; needs --viewpoint x,y,z)")
       ->check(CLI::IsMember({"local", "global"}));
+  recognize->add_option("--global-descriptor", recognize_args.global_descriptor,
+                        "--method global: vfh or esf")
+      ->check(CLI::IsMember({"vfh", "esf"}));
   recognize->add_option("--keypoints", recognize_args.keypoints, "uniform or iss")
       ->check(CLI::IsMember({"uniform", "iss"}));
   recognize->add_option("--descriptor", recognize_args.descriptor, "shot, fpfh or spin")

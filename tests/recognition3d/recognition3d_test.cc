@@ -362,7 +362,33 @@ TEST(GlobalDescriptors, VfhOfARigidCopyAgreesAndDependsOnTheView) {
   few.positions.conservativeResize(3, 5);
   few.normals.conservativeResize(3, 5);
   EXPECT_FALSE(ComputeGlobalDescriptor(few, GlobalDescriptorType::kVfh, viewpoint).ok());
-  EXPECT_FALSE(GlobalDescriptorTypeFromName("esf").ok());
+  EXPECT_FALSE(GlobalDescriptorTypeFromName("cvfh").ok());
+}
+
+// ESF: the same cloud gives the same histogram (a seeded sampler, unlike
+// PCL's); a rigid, scaled copy stays close (the voxel grid moves with the
+// cloud only approximately) and much closer than another shape.
+TEST(GlobalDescriptors, EsfIsRepeatableAndNearlyInvariant) {
+  const PointSet points = Ellipsoid(5000, 4);
+  auto a = ComputeGlobalDescriptor(points, GlobalDescriptorType::kEsf, Eigen::Vector3d::Zero());
+  auto again = ComputeGlobalDescriptor(points, GlobalDescriptorType::kEsf, Eigen::Vector3d::Zero());
+  ASSERT_TRUE(a.ok() && again.ok()) << a.status().ToString();
+  ASSERT_EQ(a->size(), 640);
+  EXPECT_EQ((*a - *again).cwiseAbs().maxCoeff(), 0.0f);
+  // Ten histograms of 64 bins: D2 (3 per triple) sums to 3, A3 to 3 (less
+  // the corners of the few triples that pick a point twice), D3 to 1.
+  EXPECT_NEAR(a->segment(0, 3 * 64).sum(), 3.0, 1e-3);
+  EXPECT_NEAR(a->segment(4 * 64, 3 * 64).sum(), 3.0, 0.01);
+  EXPECT_NEAR(a->segment(7 * 64, 3 * 64).sum(), 1.0, 1e-3);
+  PointSet moved = Transformed(points, Pose(0.7, -0.4, 2.1, {0.3, -1.2, 0.8}));
+  moved.positions *= 2.5;
+  auto b = ComputeGlobalDescriptor(moved, GlobalDescriptorType::kEsf, Eigen::Vector3d::Zero());
+  const PointSet box = cloud::SampleMesh(ObjectMesh(), 5000, 3);
+  auto other = ComputeGlobalDescriptor(box, GlobalDescriptorType::kEsf, Eigen::Vector3d::Zero());
+  ASSERT_TRUE(b.ok() && other.ok());
+  const double same = (*a - *b).lpNorm<1>(), different = (*a - *other).lpNorm<1>();
+  std::printf("ESF L1: rigid scaled copy %.3f, another shape %.3f\n", same, different);
+  EXPECT_LT(same, 0.3 * different);
 }
 
 // The global strategy on a clean scene: the object standing on a table,

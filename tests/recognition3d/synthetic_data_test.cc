@@ -101,35 +101,41 @@ TEST(SyntheticScenes, FpfhAndSpinImagesForComparison) {
   }
 }
 
-// The global strategy (segmentation first: TableTop clusters, VFH against
+// The global strategy (segmentation first: TableTop clusters, VFH or ESF against
 // 42 views rendered around the model, poses from the 8 nearest views, ICP
 // of each cluster onto the model) on the same kind of scenes, without
 // occlusion and with the 30%. Global descriptors describe the whole
 // visible object, so occlusion changes them: the comparison the course
 // cites (Alexandre 2012) and why the local strategy is the default.
-TEST(SyntheticScenes, GlobalVfhWithAndWithoutOcclusion) {
+TEST(SyntheticScenes, GlobalVfhAndEsfWithAndWithoutOcclusion) {
   if (!std::filesystem::exists(kBunny)) GTEST_SKIP() << "shared dataset not found: " << kBunny;
   auto mesh = cloud::ReadMesh(kBunny);
   ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
   ModelOptions mo;
   auto model = BuildModel("bunny", cloud::SampleMesh(*mesh, 60000, 1), mo);
   ASSERT_TRUE(model.ok()) << model.status().ToString();
-  ASSERT_TRUE(BuildModelViews(&*model, ViewOptions(), GlobalDescriptorType::kVfh).ok());
-  EXPECT_EQ(model->views.size(), 42u);
   const PointSet dense = cloud::SampleMesh(*mesh, 300000, 2);
   RecognitionOptions ro;
   ro.strategy = RecognitionOptions::Strategy::kGlobal;
-  for (const double occlusion : {0.0, 0.3}) {
-    const Counts c = RunScenes(*model, dense, occlusion > 0 ? 4 : 8, occlusion, 0.005, "vfh", ro);
-    const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
-    const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 1.0;
-    std::printf("VFH (global), occlusion %.1f: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n",
-                occlusion, recall, c.found, c.objects, precision, c.correct, c.detections);
-    // Whatever it finds is right, occluded or not.
-    EXPECT_GE(precision, 0.9) << occlusion;
-    // Measured 2026-12-23: 0.885 (23 / 26) without occlusion; 0.077 (1 / 13)
-    // with 30%.
-    if (occlusion == 0) EXPECT_GE(recall, 0.7);
+  for (const GlobalDescriptorType type : {GlobalDescriptorType::kVfh, GlobalDescriptorType::kEsf}) {
+    ASSERT_TRUE(BuildModelViews(&*model, ViewOptions(), type).ok());
+    EXPECT_EQ(model->views.size(), 42u);
+    const char* name = GlobalDescriptorTypeName(type);
+    for (const double occlusion : {0.0, 0.3}) {
+      const Counts c = RunScenes(*model, dense, occlusion > 0 ? 4 : 8, occlusion, 0.005, name, ro);
+      const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
+      const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 1.0;
+      std::printf("%s (global), occlusion %.1f: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n",
+                  name, occlusion, recall, c.found, c.objects, precision, c.correct, c.detections);
+      // Whatever it finds is right, occluded or not (ESF: measured 0.909, one
+      // wrong detection in 11, asserted with room for one more).
+      EXPECT_GE(precision, type == GlobalDescriptorType::kVfh ? 0.9 : 0.8) << name << " " << occlusion;
+      // Measured 2026-12-23, VFH: 0.885 (23 / 26) without occlusion, 0.077
+      // (1 / 13) with 30%; ESF (rotation invariant, so the view it picks
+      // says less about the pose): 0.385 (10 / 26) and 0.077 on 8 and 4
+      // scenes.
+      if (occlusion == 0 && type == GlobalDescriptorType::kVfh) EXPECT_GE(recall, 0.7);
+    }
   }
 }
 

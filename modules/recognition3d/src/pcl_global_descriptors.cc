@@ -1,12 +1,13 @@
-// Global descriptors through PCL: VFH (VFHEstimation, with its defaults:
-// normalised bins, no size component). The only translation unit that
-// includes PCL's VFH headers.
+// Global descriptors: VFH through PCL (VFHEstimation, with its defaults:
+// normalised bins, no size component; the only translation unit that
+// includes PCL's VFH headers) and our ESF (esf.cc).
 #include <cmath>
 #include <string>
 
 #include <pcl/features/vfh.h>
 #include <pcl/search/kdtree.h>
 
+#include "esf.h"
 #include "pcl_convert.h"
 #include "percept/recognition3d/global.h"
 
@@ -14,12 +15,14 @@ namespace percept::recognition3d {
 
 StatusOr<GlobalDescriptorType> GlobalDescriptorTypeFromName(const std::string& name) {
   if (name == "vfh") return GlobalDescriptorType::kVfh;
-  return InvalidArgument("unknown global descriptor '" + name + "' (expected vfh)");
+  if (name == "esf") return GlobalDescriptorType::kEsf;
+  return InvalidArgument("unknown global descriptor '" + name + "' (expected vfh or esf)");
 }
 
 const char* GlobalDescriptorTypeName(GlobalDescriptorType type) {
   switch (type) {
     case GlobalDescriptorType::kVfh: return "vfh";
+    case GlobalDescriptorType::kEsf: return "esf";
   }
   return "?";
 }
@@ -27,6 +30,7 @@ const char* GlobalDescriptorTypeName(GlobalDescriptorType type) {
 int GlobalDescriptorSize(GlobalDescriptorType type) {
   switch (type) {
     case GlobalDescriptorType::kVfh: return 308;
+    case GlobalDescriptorType::kEsf: return 640;
   }
   return 0;
 }
@@ -36,6 +40,12 @@ StatusOr<Eigen::VectorXf> ComputeGlobalDescriptor(const PointSet& cloud, GlobalD
   if (cloud.size() < 10) {
     return FailedPrecondition("global descriptor: " + std::to_string(cloud.size()) +
                               " points, need at least 10");
+  }
+  if (type == GlobalDescriptorType::kEsf) {
+    if (!cloud.positions.allFinite()) {
+      return InvalidArgument("global descriptor: ESF needs finite positions");
+    }
+    return internal::ComputeEsf(cloud.positions);
   }
   if (!cloud.HasNormals()) return InvalidArgument("global descriptor: VFH needs normals");
   const Eigen::Matrix3Xf positions = cloud.positions.cast<float>();
@@ -56,6 +66,8 @@ StatusOr<Eigen::VectorXf> ComputeGlobalDescriptor(const PointSet& cloud, GlobalD
       for (int b = 0; b < 308; ++b) out(b) = signature[0].histogram[b];
       break;
     }
+    case GlobalDescriptorType::kEsf:
+      break;  // above
   }
   if (!out.allFinite() || out.cwiseAbs().sum() == 0) {
     return FailedPrecondition("global descriptor: the histogram is not finite (degenerate cloud)");

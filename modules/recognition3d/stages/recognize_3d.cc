@@ -170,8 +170,8 @@ pipeline::StageDef Recognize3dStage() {
       ParamSpec::Enum("method", "local", {"local", "global"}).Doc(
           "local: keypoints and local descriptors; global: segmentation first (table plane, "
           "clusters above it), one global descriptor per cluster against rendered model views"),
-      ParamSpec::Enum("global_descriptor", "vfh", {"vfh"}).Doc(
-          "method global: the cluster descriptor (VFH, 308 bins)"),
+      ParamSpec::Enum("global_descriptor", "vfh", {"vfh", "esf"}).Doc(
+          "method global: the cluster descriptor, VFH (308 bins) or ESF (640)"),
       ParamSpec::Int("view_subdivisions", 1).Range(0, 3).Doc(
           "method global: views on an icosahedron subdivided this often (0: 12, 1: 42, 2: 162)"),
       ParamSpec::Int("global_candidates", 8).Range(1, 100).Doc(

@@ -7,9 +7,14 @@
 //        centroid and mean normal, plus the angle to the viewing direction.
 //        Invariant to a roll about the viewing direction, not to the view.
 //        Through PCL's VFHEstimation (src/pcl_global_descriptors.cc).
-// (ESF and CVFH are not built yet. PCL's ESFEstimation seeds the C library's
-// global rand() from the clock, so its results change from run to run and
-// race between threads: it needs our own implementation.)
+//   esf  ensemble of shape functions (Wohlkinger & Vincze 2011): 640 bins
+//        of distances, angles and areas of random point triples, classed by
+//        whether their lines run on, off or across the surface (a 64^3 voxel
+//        grid of the cloud). No normals; rotation and scale invariant. Ours
+//        (src/esf.cc): PCL's ESFEstimation seeds the C library's global
+//        rand() from the clock, so its results change from run to run and
+//        race between threads; ours is seeded.
+// (CVFH is not built yet.)
 //
 // Views: a camera on each vertex of an icosahedron subdivided
 // `subdivisions` times (12, 42, 162 ... viewpoints) at `distance` model
@@ -29,15 +34,15 @@
 
 namespace percept::recognition3d {
 
-enum class GlobalDescriptorType { kVfh };
+enum class GlobalDescriptorType { kVfh, kEsf };
 
-// "vfh". InvalidArgument naming the accepted names otherwise.
+// "vfh", "esf". InvalidArgument naming the accepted names otherwise.
 StatusOr<GlobalDescriptorType> GlobalDescriptorTypeFromName(const std::string& name);
 const char* GlobalDescriptorTypeName(GlobalDescriptorType type);
-int GlobalDescriptorSize(GlobalDescriptorType type);  // 308
+int GlobalDescriptorSize(GlobalDescriptorType type);  // 308, 640
 
 // One descriptor of the whole `cloud` (VFH needs its normals and the
-// viewpoint, in the cloud's local coordinates).
+// viewpoint, in the cloud's local coordinates; ESF uses neither).
 // FailedPrecondition for fewer than 10 points or a histogram that is not
 // finite.
 StatusOr<Eigen::VectorXf> ComputeGlobalDescriptor(const PointSet& cloud, GlobalDescriptorType type,
