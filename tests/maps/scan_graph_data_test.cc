@@ -17,6 +17,24 @@ namespace {
 
 const std::string kBunny = std::string(PERCEPT_SHARED_DATASETS) + "/3d/bunny";
 
+// A ring around the bunny, then the views from above and below.
+const std::vector<std::string> kScanNames = {"bun000", "bun045", "bun090", "bun180", "bun270",
+                                             "bun315", "top2",   "top3",   "chin",   "ear_back"};
+
+// Both tests' matching scale (1 mm voxel, 2 mm correspondences) and loop
+// closures: every pair is a candidate (object scans, not a trajectory).
+ScanGraphOptions BunnyOptions() {
+  ScanGraphOptions o;
+  o.voxel = 0.001;
+  o.max_correspondence_distance = 0.002;
+  o.loop_min_separation = 1;
+  o.loop_proximity_candidates = 9;
+  o.loop_descriptor_candidates = 0;
+  o.loop_min_fitness = 0.3;
+  o.loop_max_distance = 0.01;
+  return o;
+}
+
 Rigid3 ToRigid(const Eigen::Matrix4d& m) {
   return Rigid3(Eigen::Quaterniond(Eigen::Matrix3d(m.topLeftCorner<3, 3>())).normalized(),
                 m.topRightCorner<3, 1>());
@@ -28,9 +46,7 @@ TEST(ScanGraphBunny, PerturbedScansReturnToBunConf) {
                  << " (../shared/datasets is not available on this machine)";
   }
   const auto truth = test::ReadBunnyScanToCommon(kBunny + "/scan_to_common_4x4.txt");
-  // A ring around the bunny, then the views from above and below.
-  const std::vector<std::string> names = {"bun000", "bun045", "bun090", "bun180", "bun270",
-                                          "bun315", "top2",   "top3",   "chin",   "ear_back"};
+  const std::vector<std::string>& names = kScanNames;
   std::vector<Scan> scans;
   std::vector<Rigid3> gt;
   for (size_t k = 0; k < names.size(); ++k) {
@@ -58,15 +74,8 @@ TEST(ScanGraphBunny, PerturbedScansReturnToBunConf) {
     ASSERT_NEAR(cloud::RotationErrorDeg(a, b), 5.0, 1e-6) << "the start really is 5 degrees off";
   }
 
-  ScanGraphOptions o;
+  ScanGraphOptions o = BunnyOptions();
   o.pose_role = ScanGraphOptions::PoseRole::kInitialGuess;
-  o.voxel = 0.001;
-  o.max_correspondence_distance = 0.002;
-  o.loop_min_separation = 1;
-  o.loop_proximity_candidates = 9;  // every pair is a candidate
-  o.loop_descriptor_candidates = 0;
-  o.loop_min_fitness = 0.3;
-  o.loop_max_distance = 0.01;
   StatusOr<ScanGraphResult> r = BuildScanGraph(scans, o);
   ASSERT_TRUE(r.ok()) << r.status().ToString();
   std::printf("bunny: %zu sequential edges (%zu failed), %zu loop candidates, %zu verified, %zu "
@@ -137,8 +146,7 @@ TEST(ScanGraphBunny, ScansWithoutPosesAlignFromGlobalRegistration) {
                  << " (../shared/datasets is not available on this machine)";
   }
   const auto truth = test::ReadBunnyScanToCommon(kBunny + "/scan_to_common_4x4.txt");
-  const std::vector<std::string> names = {"bun000", "bun045", "bun090", "bun180", "bun270",
-                                          "bun315", "top2",   "top3",   "chin",   "ear_back"};
+  const std::vector<std::string>& names = kScanNames;
   std::vector<Scan> scans;
   std::vector<Rigid3> gt;  // bun000_from_scan
   for (const std::string& name : names) {
@@ -150,15 +158,8 @@ TEST(ScanGraphBunny, ScansWithoutPosesAlignFromGlobalRegistration) {
     scans.push_back(std::move(s));
     gt.push_back(ToRigid(truth.at("bun000")).Inverse() * ToRigid(truth.at(name)));
   }
-  ScanGraphOptions o;
+  ScanGraphOptions o = BunnyOptions();
   o.sequential_global = true;
-  o.voxel = 0.001;
-  o.max_correspondence_distance = 0.002;
-  o.loop_min_separation = 1;
-  o.loop_proximity_candidates = 9;
-  o.loop_descriptor_candidates = 0;
-  o.loop_min_fitness = 0.3;
-  o.loop_max_distance = 0.01;
   o.seed = 1;
   StatusOr<ScanGraphResult> r = BuildScanGraph(scans, o);
   ASSERT_TRUE(r.ok()) << r.status().ToString();

@@ -40,34 +40,50 @@ void Print(const RecognitionResult& r, const Eigen::Matrix4d& truth = Eigen::Mat
   for (const auto& d : r.rejected) show("reject", d);
 }
 
+// PCL's milk carton, its Kinect scene and the ground-truth pose; false
+// (the failure reported) when a file cannot be read.
+struct Milk {
+  PointSet model, scene;
+  Eigen::Matrix4d truth = Eigen::Matrix4d::Identity();
+};
+bool LoadMilk(const std::string& dir, Milk* milk) {
+  auto model = cloud::ReadCloud(dir + "/milk.pcd");
+  auto scene = cloud::ReadCloud(dir + "/milk_cartoon_all_small_clorox.pcd");
+  auto truth = cloud::ReadTransform(dir + "/gt_milk_to_scene.txt");
+  for (const Status& s : {model.status(), scene.status(), truth.status()}) {
+    EXPECT_TRUE(s.ok()) << s.ToString();
+    if (!s.ok()) return false;
+  }
+  milk->model = std::move(model).value();
+  milk->scene = std::move(scene).value();
+  milk->truth = *truth;
+  return true;
+}
+
 TEST(RecognitionData, MilkCartonInItsKinectScene) {
   const std::string dir = kData + "/pcl-correspondence-grouping";
   if (!std::filesystem::exists(dir + "/milk.pcd")) {
     GTEST_SKIP() << "shared dataset not found: " << dir;
   }
-  auto model_points = cloud::ReadCloud(dir + "/milk.pcd");
-  ASSERT_TRUE(model_points.ok()) << model_points.status().ToString();
-  auto scene = cloud::ReadCloud(dir + "/milk_cartoon_all_small_clorox.pcd");
-  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
-  auto truth = cloud::ReadTransform(dir + "/gt_milk_to_scene.txt");
-  ASSERT_TRUE(truth.ok()) << truth.status().ToString();
+  Milk milk;
+  ASSERT_TRUE(LoadMilk(dir, &milk));
   ModelOptions mopt;
-  auto model = BuildModel("milk", *model_points, mopt);
+  auto model = BuildModel("milk", milk.model, mopt);
   ASSERT_TRUE(model.ok()) << model.status().ToString();
   std::printf("model: %zu points, %zu keypoints, %zu valid descriptors, diameter %.4f m\n",
               model->surface.size(), model->keypoints.size(), model->descriptors.NumValid(),
               model->diameter);
   RecognitionOptions ropt;
-  auto result = Recognize(*scene, {*model}, ropt);
+  auto result = Recognize(milk.scene, {*model}, ropt);
   ASSERT_TRUE(result.ok()) << result.status().ToString();
-  Print(*result, *truth);
+  Print(*result, milk.truth);
   // One carton, and nothing else (the carton's flat faces would match the
   // walls and the table: keypoints on flat patches are dropped).
   ASSERT_GE(result->detections.size(), 1u);
   EXPECT_EQ(result->detections.size(), 1u);
   const Detection& d = result->detections[0];
-  const double rot = cloud::RotationErrorDeg(d.pose, *truth);
-  const double trans = CentreError(d.pose, *truth, model->centroid);
+  const double rot = cloud::RotationErrorDeg(d.pose, milk.truth);
+  const double trans = CentreError(d.pose, milk.truth, model->centroid);
   std::printf("milk: rotation error %.4f deg, error at the centroid %.5f m\n", rot, trans);
   // The goal: within 2 degrees and 5 mm.
   EXPECT_LT(rot, 2.0);
@@ -81,25 +97,21 @@ TEST(RecognitionData, MilkCartonByTheGlobalStrategy) {
   if (!std::filesystem::exists(dir + "/milk.pcd")) {
     GTEST_SKIP() << "shared dataset not found: " << dir;
   }
-  auto model_points = cloud::ReadCloud(dir + "/milk.pcd");
-  ASSERT_TRUE(model_points.ok()) << model_points.status().ToString();
-  auto scene = cloud::ReadCloud(dir + "/milk_cartoon_all_small_clorox.pcd");
-  ASSERT_TRUE(scene.ok()) << scene.status().ToString();
-  auto truth = cloud::ReadTransform(dir + "/gt_milk_to_scene.txt");
-  ASSERT_TRUE(truth.ok()) << truth.status().ToString();
-  auto model = BuildModel("milk", *model_points, ModelOptions());
+  Milk milk;
+  ASSERT_TRUE(LoadMilk(dir, &milk));
+  auto model = BuildModel("milk", milk.model, ModelOptions());
   ASSERT_TRUE(model.ok()) << model.status().ToString();
   ASSERT_TRUE(BuildModelViews(&*model, ViewOptions(), GlobalDescriptorType::kVfh).ok());
   RecognitionOptions ropt;
   ropt.strategy = RecognitionOptions::Strategy::kGlobal;
-  auto result = Recognize(*scene, {*model}, ropt);
+  auto result = Recognize(milk.scene, {*model}, ropt);
   ASSERT_TRUE(result.ok()) << result.status().ToString();
   std::printf("global: %zu clusters described\n", result->scene_clusters);
-  Print(*result, *truth);
+  Print(*result, milk.truth);
   ASSERT_GE(result->detections.size(), 1u);
   const Detection& d = result->detections[0];
-  const double rot = cloud::RotationErrorDeg(d.pose, *truth);
-  const double trans = CentreError(d.pose, *truth, model->centroid);
+  const double rot = cloud::RotationErrorDeg(d.pose, milk.truth);
+  const double trans = CentreError(d.pose, milk.truth, model->centroid);
   std::printf("milk (global): rotation error %.4f deg, error at the centroid %.5f m\n", rot, trans);
   EXPECT_LT(rot, 2.0);
   EXPECT_LT(trans, 0.005);

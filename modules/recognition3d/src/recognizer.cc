@@ -375,26 +375,12 @@ Hypothesis RefineAndVerify(const Model& model, int model_index, Eigen::Matrix4d 
                            const Eigen::Matrix3Xd* segment = nullptr) {
   const Eigen::Vector3d centroid_local = model.centroid - model.surface.origin;
   double icp_fitness = 0, icp_rmse = 0;
-  if (options.refine_icp && segment != nullptr && segment->cols() >= 3) {
-    PointSet crop;
+  // The scene points ICP aligns, and its coarse-to-fine levels.
+  PointSet crop;
+  std::vector<double> levels;
+  if (options.refine_icp && segment != nullptr) {
     crop.positions = *segment;
-    PointSet target;
-    target.positions = model.surface.positions;
-    target.normals = model.surface.normals;
-    cloud::IcpOptions io;
-    io.method = cloud::IcpMethod::kPointToPlane;
-    io.kernel = cloud::RobustKernel::kTukey;
-    io.max_correspondence_distance = 2 * res.inlier;
-    io.voxel_levels = {model.diameter / 10, model.diameter / 20, 0};
-    io.max_iterations = options.icp_iterations;
-    io.min_fitness = 0;
-    io.threads = 1;
-    auto icp = cloud::Icp(crop, target, pose.inverse(), io);
-    if (icp.ok()) {
-      pose = icp->transformation.inverse();
-      icp_fitness = icp->fitness;
-      icp_rmse = icp->inlier_rmse;
-    }
+    levels = {model.diameter / 10, model.diameter / 20, 0};
   } else if (options.refine_icp) {
     // The scene around the hypothesis (within a diameter of its centre).
     const Eigen::Vector3d centre =
@@ -416,33 +402,33 @@ Hypothesis RefineAndVerify(const Model& model, int model_index, Eigen::Matrix4d 
         near.push_back(q);
       }
     }
-    if (near.size() >= 3) {
-      // Scene onto model: every scene point of the instance has its
-      // counterpart on the (complete) model, while the model's hidden
-      // side has none in the scene and would pull a model-onto-scene
-      // ICP off; Tukey's kernel drops the crop's background.
-      PointSet crop;
-      crop.positions.resize(3, static_cast<Eigen::Index>(near.size()));
-      for (size_t k = 0; k < near.size(); ++k) {
-        crop.positions.col(static_cast<Eigen::Index>(k)) = scene.cloud.positions.col(near[k]);
-      }
-      PointSet target;
-      target.positions = model.surface.positions;
-      target.normals = model.surface.normals;
-      cloud::IcpOptions io;
-      io.method = cloud::IcpMethod::kPointToPlane;
-      io.kernel = cloud::RobustKernel::kTukey;
-      io.max_correspondence_distance = 2 * res.inlier;
-      io.voxel_levels = {res.consensus / 2, 0};
-      io.max_iterations = options.icp_iterations;
-      io.min_fitness = 0;
-      io.threads = 1;
-      auto icp = cloud::Icp(crop, target, pose.inverse(), io);
-      if (icp.ok()) {
-        pose = icp->transformation.inverse();
-        icp_fitness = icp->fitness;
-        icp_rmse = icp->inlier_rmse;
-      }
+    crop.positions.resize(3, static_cast<Eigen::Index>(near.size()));
+    for (size_t k = 0; k < near.size(); ++k) {
+      crop.positions.col(static_cast<Eigen::Index>(k)) = scene.cloud.positions.col(near[k]);
+    }
+    levels = {res.consensus / 2, 0};
+  }
+  if (crop.positions.cols() >= 3) {
+    // Scene onto model: every scene point of the instance has its
+    // counterpart on the (complete) model, while the model's hidden side
+    // has none in the scene and would pull a model-onto-scene ICP off;
+    // Tukey's kernel drops the crop's background.
+    PointSet target;
+    target.positions = model.surface.positions;
+    target.normals = model.surface.normals;
+    cloud::IcpOptions io;
+    io.method = cloud::IcpMethod::kPointToPlane;
+    io.kernel = cloud::RobustKernel::kTukey;
+    io.max_correspondence_distance = 2 * res.inlier;
+    io.voxel_levels = levels;
+    io.max_iterations = options.icp_iterations;
+    io.min_fitness = 0;
+    io.threads = 1;
+    auto icp = cloud::Icp(crop, target, pose.inverse(), io);
+    if (icp.ok()) {
+      pose = icp->transformation.inverse();
+      icp_fitness = icp->fitness;
+      icp_rmse = icp->inlier_rmse;
     }
   }
   Hypothesis h = Verify(model, pose, scene, range_image, viewpoint_local, res.inlier,
