@@ -478,6 +478,9 @@ int main(int argc, char** argv) {
   recognize->add_option("--global-descriptor", recognize_args.global_descriptor,
                         "--method global: vfh or esf")
       ->check(CLI::IsMember({"vfh", "esf"}));
+  recognize->add_option("--grouping", recognize_args.grouping,
+                        "--method local: consistency (geometric) or hough (votes in SHOT's frames)")
+      ->check(CLI::IsMember({"consistency", "hough"}));
   recognize->add_option("--keypoints", recognize_args.keypoints, "uniform or iss")
       ->check(CLI::IsMember({"uniform", "iss"}));
   recognize->add_option("--descriptor", recognize_args.descriptor, "shot, fpfh or spin")

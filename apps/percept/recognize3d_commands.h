@@ -15,6 +15,7 @@ struct RecognizeArgs {
   std::string out;                    // folder; required
   std::string method = "local";       // local or global (segmentation first)
   std::string global_descriptor = "vfh";  // global: vfh or esf
+  std::string grouping = "consistency";   // local: consistency or hough (SHOT)
   std::string keypoints = "uniform";  // uniform, iss
   std::string descriptor = "shot";    // shot, fpfh, spin
   std::string units = "m";            // of the model files

@@ -447,6 +447,35 @@ TEST(Recognize, BadInput) {
   ASSERT_TRUE(warned.ok()) << warned.status().ToString();
   ASSERT_FALSE(warned->warnings.empty());
   EXPECT_NE(warned->warnings[0].find("units"), std::string::npos);
+  // Hough grouping needs SHOT's frames.
+  ModelOptions fpfh;
+  fpfh.descriptor = DescriptorType::kFpfh;
+  auto fpfh_model = BuildModel("object", model_points, fpfh);
+  ASSERT_TRUE(fpfh_model.ok());
+  RecognitionOptions hough;
+  hough.grouping = RecognitionOptions::Grouping::kHough;
+  auto refused = Recognize(model_points, {*fpfh_model}, hough);
+  ASSERT_FALSE(refused.ok());
+  EXPECT_NE(refused.status().message().find("SHOT"), std::string::npos);
+}
+
+// Hough voting finds a rigid copy as geometric consistency does.
+TEST(Recognize, HoughGroupingFindsARigidCopy) {
+  const cloud::Mesh mesh = ObjectMesh();
+  auto model = BuildModel("object", cloud::SampleMesh(mesh, 40000, 9), ModelOptions{});
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  const Eigen::Matrix4d truth = Pose(-1.9, 0.1, 0.4, {-0.12, 0.05, 0.75});
+  PointSet scene = Transformed(cloud::SampleMesh(mesh, 40000, 21), truth);
+  scene.normals.resize(3, 0);
+  RecognitionOptions ro;
+  ro.viewpoint.reset();
+  ro.grouping = RecognitionOptions::Grouping::kHough;
+  auto result = Recognize(scene, {*model}, ro);
+  ASSERT_TRUE(result.ok()) << result.status().ToString();
+  ASSERT_EQ(result->detections.size(), 1u);
+  const Detection& d = result->detections[0];
+  EXPECT_LT(cloud::RotationErrorDeg(d.pose, truth), 0.5);
+  EXPECT_LT(CentreError(d.pose, truth, model->centroid), model->options.voxel / 2);
 }
 
 TEST(ModelLibrary, RoundTripsAndRefusesOtherVersionsAndParameters) {

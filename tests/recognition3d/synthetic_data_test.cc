@@ -78,6 +78,28 @@ TEST(SyntheticScenes, LocalShotRecallAndPrecision) {
   EXPECT_GE(precision, 0.9);
 }
 
+// SHOT with Hough voting in its local reference frames instead of geometric
+// consistency, on the same 8 scenes as LocalShotRecallAndPrecision.
+TEST(SyntheticScenes, LocalShotWithHoughGrouping) {
+  if (!std::filesystem::exists(kBunny)) GTEST_SKIP() << "shared dataset not found: " << kBunny;
+  auto mesh = cloud::ReadMesh(kBunny);
+  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
+  auto model = BuildModel("bunny", cloud::SampleMesh(*mesh, 60000, 1), ModelOptions());
+  ASSERT_TRUE(model.ok()) << model.status().ToString();
+  const PointSet dense = cloud::SampleMesh(*mesh, 300000, 2);
+  RecognitionOptions ro;
+  ro.grouping = RecognitionOptions::Grouping::kHough;
+  const Counts c = RunScenes(*model, dense, 8, 0.3, 0.005, "shot+hough", ro);
+  const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
+  const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 0.0;
+  std::printf("SHOT + Hough: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n", recall,
+              c.found, c.objects, precision, c.correct, c.detections);
+  // Measured 2026-12-23: 0.846 (22 / 26) at precision 1.000 (consistency
+  // grouping: 0.962).
+  EXPECT_GE(recall, 0.75);
+  EXPECT_GE(precision, 0.9);
+}
+
 // The other descriptors on the same kind of scenes (4 of them), reported
 // for the comparison the issue asks for (Alexandre 2012's kind); the issue's
 // recall goal is SHOT's, so these assert only that nothing wrong is kept.

@@ -71,6 +71,9 @@ struct Resolved {
 struct Corr {
   Eigen::Vector3d m, s;
   float distance = 0;
+  // SHOT's local reference frames (world from local) of both keypoints,
+  // for Hough voting; unset for the other descriptors.
+  Eigen::Matrix3d frame_m = Eigen::Matrix3d::Zero(), frame_s = Eigen::Matrix3d::Zero();
 };
 
 // Geometric-consistency clusters (indices into corrs), largest first.
@@ -115,6 +118,74 @@ std::vector<std::vector<int>> GroupByConsistency(const std::vector<Corr>& corrs,
       for (int j : cluster) taken[static_cast<size_t>(j)] = 1;
       clusters.push_back(std::move(cluster));
     }
+  }
+  std::stable_sort(clusters.begin(), clusters.end(),
+                   [](const auto& a, const auto& b) { return a.size() > b.size(); });
+  return clusters;
+}
+
+// Hough voting in the keypoints' local reference frames (Tombari & Di
+// Stefano 2010): each correspondence carries the model's reference point
+// (`reference`, model local), seen from the model keypoint's frame, over to
+// the scene keypoint's frame, and votes for where that point lies in the
+// scene. Votes fall into cells of `bin`; from the fullest cell down, the
+// votes within `bin` of the mean vote of its 3 x 3 x 3 cells make a
+// cluster (of at least min_size). Correspondences whose frames are not
+// finite do not vote.
+std::vector<std::vector<int>> GroupByHough(const std::vector<Corr>& corrs,
+                                           const Eigen::Vector3d& reference, double bin,
+                                           size_t min_size) {
+  std::vector<Eigen::Vector3d> votes(corrs.size());
+  std::vector<char> voted(corrs.size(), 0);
+  std::unordered_map<int64_t, std::vector<int>> cells;
+  auto key = [&](const Eigen::Vector3d& v, int dx, int dy, int dz) {
+    const int64_t x = static_cast<int64_t>(std::floor(v.x() / bin)) + dx;
+    const int64_t y = static_cast<int64_t>(std::floor(v.y() / bin)) + dy;
+    const int64_t z = static_cast<int64_t>(std::floor(v.z() / bin)) + dz;
+    return (x & 0x1fffff) | ((y & 0x1fffff) << 21) | ((z & 0x1fffff) << 42);
+  };
+  for (size_t i = 0; i < corrs.size(); ++i) {
+    const Corr& c = corrs[i];
+    if (!c.frame_m.allFinite() || !c.frame_s.allFinite() || c.frame_m.isZero() ||
+        c.frame_s.isZero()) {
+      continue;
+    }
+    votes[i] = c.s + c.frame_s * (c.frame_m.transpose() * (reference - c.m));
+    voted[i] = 1;
+    cells[key(votes[i], 0, 0, 0)].push_back(static_cast<int>(i));
+  }
+  std::vector<std::pair<size_t, int64_t>> order;
+  for (const auto& [k, members] : cells) order.emplace_back(members.size(), k);
+  std::sort(order.begin(), order.end(), std::greater<>());
+  std::vector<char> taken(corrs.size(), 0);
+  std::vector<std::vector<int>> clusters;
+  for (const auto& [count, k] : order) {
+    const std::vector<int>& members = cells[k];
+    if (taken[static_cast<size_t>(members.front())]) continue;
+    const Eigen::Vector3d at = votes[static_cast<size_t>(members.front())];
+    std::vector<int> around;
+    for (int dx = -1; dx <= 1; ++dx) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dz = -1; dz <= 1; ++dz) {
+          const auto it = cells.find(key(at, dx, dy, dz));
+          if (it == cells.end()) continue;
+          for (int i : it->second) {
+            if (!taken[static_cast<size_t>(i)]) around.push_back(i);
+          }
+        }
+      }
+    }
+    if (around.size() < min_size) continue;
+    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+    for (int i : around) mean += votes[static_cast<size_t>(i)];
+    mean /= static_cast<double>(around.size());
+    std::vector<int> cluster;
+    for (int i : around) {
+      if ((votes[static_cast<size_t>(i)] - mean).norm() <= bin) cluster.push_back(i);
+    }
+    if (cluster.size() < min_size) continue;
+    for (int i : cluster) taken[static_cast<size_t>(i)] = 1;
+    clusters.push_back(std::move(cluster));
   }
   std::stable_sort(clusters.begin(), clusters.end(),
                    [](const auto& a, const auto& b) { return a.size() > b.size(); });
@@ -887,6 +958,14 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
                              FormatNumber(m.options.descriptor_radius) + ")");
     }
   }
+  if (options.grouping == RecognitionOptions::Grouping::kHough &&
+      options.strategy == RecognitionOptions::Strategy::kLocal &&
+      models[0].descriptors.type != DescriptorType::kShot) {
+    return InvalidArgument(std::string("recognition: Hough grouping votes in SHOT's local "
+                                       "reference frames; the models use ") +
+                           DescriptorTypeName(models[0].descriptors.type) +
+                           " (use geometric-consistency grouping, or SHOT)");
+  }
   RecognitionResult result;
   PERCEPT_RETURN_IF_ERROR(scene_in.Check());
   PointSet scene_cloud = cloud::RemoveNonFinite(scene_in);
@@ -1004,15 +1083,24 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
     const auto hyp_start = Clock::now();
     std::vector<Corr> corrs;
     corrs.reserve(matches.size());
+    const bool hough = options.grouping == RecognitionOptions::Grouping::kHough;
     for (const DescriptorMatch& m : matches) {
-      corrs.push_back({model.surface.positions.col(model.keypoints[static_cast<size_t>(m.model)]),
-                       scene.surface.positions.col(scene.keypoints[static_cast<size_t>(m.scene)]),
-                       m.distance});
+      Corr c{model.surface.positions.col(model.keypoints[static_cast<size_t>(m.model)]),
+             scene.surface.positions.col(scene.keypoints[static_cast<size_t>(m.scene)]),
+             m.distance};
+      if (hough) {
+        c.frame_m = Eigen::Map<const Eigen::Matrix3f>(model.descriptors.frames.col(m.model).data())
+                        .cast<double>();
+        c.frame_s = Eigen::Map<const Eigen::Matrix3f>(scene.descriptors.frames.col(m.scene).data())
+                        .cast<double>();
+      }
+      corrs.push_back(c);
     }
     const cloud::KdTree model_tree(model.surface.positions);
+    const size_t min_size = static_cast<size_t>(options.min_cluster_size);
     std::vector<std::vector<int>> clusters =
-        GroupByConsistency(corrs, res.consensus, model.diameter,
-                           static_cast<size_t>(options.min_cluster_size));
+        hough ? GroupByHough(corrs, model.centroid - model.surface.origin, 2 * res.consensus, min_size)
+              : GroupByConsistency(corrs, res.consensus, model.diameter, min_size);
     // Rigid fits of every cluster (cheap: clusters are small): Umeyama in
     // our RANSAC at the consensus size. Clusters whose fit keeps fewer than
     // min_cluster_size inliers are dropped; the max_hypotheses_per_model

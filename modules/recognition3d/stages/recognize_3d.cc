@@ -81,6 +81,8 @@ Status Run(pipeline::StageContext& ctx) {
   ro.scene_voxel = p["scene_voxel"];
   ro.scene_keypoint_radius = p["scene_keypoint_radius"];
   ro.consensus_size = p["consensus_size"];
+  ro.grouping = p["grouping"] == "hough" ? recognition3d::RecognitionOptions::Grouping::kHough
+                                         : recognition3d::RecognitionOptions::Grouping::kConsistency;
   ro.min_cluster_size = static_cast<int>(p["min_cluster_size"]);
   ro.inlier_distance = p["inlier_distance"];
   ro.min_support = p["min_support"];
@@ -176,6 +178,9 @@ pipeline::StageDef Recognize3dStage() {
           "method global: views on an icosahedron subdivided this often (0: 12, 1: 42, 2: 162)"),
       ParamSpec::Int("global_candidates", 8).Range(1, 100).Doc(
           "method global: nearest views per model and cluster that become hypotheses"),
+      ParamSpec::Enum("grouping", "consistency", {"consistency", "hough"}).Doc(
+          "method local: geometric consistency, or Hough voting in SHOT's local reference frames "
+          "(descriptor shot only)"),
   };
   def.params[10].default_value = json::array({0.0, 0.0, 0.0});
   def.inputs = {{"cloud", true, "the scene (load_cloud / filter)"}};

@@ -140,6 +140,12 @@ struct RecognitionOptions {
   std::optional<Eigen::Vector3d> viewpoint = Eigen::Vector3d::Zero();
   double scene_keypoint_radius = 0;  // 0: the model's keypoint radius
   MatchOptions matching;             // max_distance 0: no limit (SHOT: 0.9)
+  // How correspondences are grouped (4. above): kConsistency, or kHough:
+  // votes for the model's centroid in SHOT's local reference frames (Tombari
+  // & Di Stefano 2010), in cells of twice consensus_size (the best of 1, 2
+  // and 4 on the synthetic bunny scenes); SHOT only.
+  enum class Grouping { kConsistency, kHough };
+  Grouping grouping = Grouping::kConsistency;
   double consensus_size = 0;         // 0: D / 20
   int min_cluster_size = 5;
   int max_hypotheses_per_model = 40; // best pre-verified first
