@@ -129,6 +129,60 @@ TEST(Keypoints, IssAvoidsFaceInteriors) {
   }
 }
 
+// LSP on a flat sheet with three Gaussian bumps (exact normals): keypoints
+// only where the surface bends, and one at each bump's top (a cap, the
+// largest shape index around).
+TEST(Keypoints, LspFindsTheBumpsAndNotThePlane) {
+  const Eigen::Vector2d bumps[3] = {{-0.1, -0.08}, {0.09, -0.05}, {0.0, 0.1}};
+  const double height = 0.03, sigma = 0.02;
+  auto z = [&](double x, double y, Eigen::Vector2d* grad) {
+    double v = 0;
+    *grad = Eigen::Vector2d::Zero();
+    for (const Eigen::Vector2d& b : bumps) {
+      const Eigen::Vector2d d(x - b.x(), y - b.y());
+      const double g = height * std::exp(-d.squaredNorm() / (2 * sigma * sigma));
+      v += g;
+      *grad += -g * d / (sigma * sigma);
+    }
+    return v;
+  };
+  PointSet sheet;
+  const int side = 160;  // 2.5 mm spacing over 0.4 m
+  sheet.positions.resize(3, side * side);
+  sheet.normals.resize(3, side * side);
+  for (int i = 0; i < side; ++i) {
+    for (int j = 0; j < side; ++j) {
+      const double x = -0.2 + 0.4 * i / (side - 1), y = -0.2 + 0.4 * j / (side - 1);
+      Eigen::Vector2d grad;
+      const double h = z(x, y, &grad);
+      sheet.positions.col(i * side + j) << x, y, h;
+      sheet.normals.col(i * side + j) = Eigen::Vector3d(-grad.x(), -grad.y(), 1).normalized().cast<float>();
+    }
+  }
+  KeypointOptions ko;
+  ko.method = KeypointMethod::kLsp;
+  ko.radius = 0.02;
+  auto kp = DetectKeypoints(sheet, ko);
+  ASSERT_TRUE(kp.ok()) << kp.status().ToString();
+  ASSERT_FALSE(kp->empty());
+  std::vector<double> nearest_top(3, 1e9);
+  for (int k : *kp) {
+    const Eigen::Vector2d p = sheet.positions.col(k).head<2>();
+    double closest = 1e9;
+    for (int b = 0; b < 3; ++b) {
+      closest = std::min(closest, (p - bumps[b]).norm());
+      nearest_top[b] = std::min(nearest_top[b], (p - bumps[b]).norm());
+    }
+    // Within 3 sigma of a bump: beyond, the sheet is flat (curvedness ~ 0).
+    EXPECT_LT(closest, 3 * sigma) << "a keypoint on the flat sheet at " << p.transpose();
+  }
+  for (int b = 0; b < 3; ++b) EXPECT_LT(nearest_top[b], 0.005) << "bump " << b;
+  // Without normals it is refused.
+  PointSet bare = sheet;
+  bare.normals.resize(3, 0);
+  EXPECT_FALSE(DetectKeypoints(bare, ko).ok());
+}
+
 TEST(Keypoints, RepeatabilityOfUniformSamplingUnderAShift) {
   const PointSet model = cloud::SampleMesh(ObjectMesh(), 20000, 5);
   KeypointOptions o;

@@ -11,6 +11,7 @@
 
 #include "percept/cloud/filter.h"
 #include "percept/cloud/io.h"
+#include "percept/cloud/normals.h"
 #include "percept/cloud/registration.h"
 #include "percept/recognition3d/recognizer.h"
 
@@ -188,15 +189,19 @@ TEST(RecognitionData, KeypointRepeatabilityOnTheMilkPair) {
   if (!std::filesystem::exists(dir + "/milk.pcd")) {
     GTEST_SKIP() << "shared dataset not found: " << dir;
   }
-  auto model_points = cloud::ReadCloud(dir + "/milk.pcd");
-  auto scene = cloud::ReadCloud(dir + "/milk_cartoon_all_small_clorox.pcd");
-  auto truth = cloud::ReadTransform(dir + "/gt_milk_to_scene.txt");
-  ASSERT_TRUE(model_points.ok() && scene.ok() && truth.ok());
-  auto model = BuildModel("milk", *model_points, ModelOptions{});
+  Milk milk;
+  ASSERT_TRUE(LoadMilk(dir, &milk));
+  auto model = BuildModel("milk", milk.model, ModelOptions{});
   ASSERT_TRUE(model.ok()) << model.status().ToString();
-  auto surface = cloud::VoxelDownsample(*scene, model->options.voxel);
+  auto surface = cloud::VoxelDownsample(milk.scene, model->options.voxel);
   ASSERT_TRUE(surface.ok());
-  for (KeypointMethod method : {KeypointMethod::kUniform, KeypointMethod::kIss}) {
+  // Normals facing the Kinect (LSP's curvatures need them).
+  cloud::NormalOptions no;
+  no.k = 10;
+  ASSERT_TRUE(cloud::EstimateNormals(&*surface, no).ok());
+  *surface = cloud::RemoveNonFinite(*surface);
+  const Eigen::Matrix4d* truth = &milk.truth;
+  for (KeypointMethod method : {KeypointMethod::kUniform, KeypointMethod::kIss, KeypointMethod::kLsp}) {
     KeypointOptions ko;
     ko.method = method;
     ko.radius = model->options.keypoint_radius;
@@ -209,8 +214,8 @@ TEST(RecognitionData, KeypointRepeatabilityOnTheMilkPair) {
                 KeypointMethodName(method), r.model_keypoints, r.visible, r.repeated, r.rate);
     // The model is a part of the scene: every model keypoint is visible.
     EXPECT_EQ(r.visible, r.model_keypoints);
-    // Measured 2026-12-14: uniform 0.856, ISS 0.643.
-    EXPECT_GE(r.rate, 0.5) << KeypointMethodName(method);
+    // Measured 2026-12-14: uniform 0.856, ISS 0.643; 2026-12-23: LSP 0.590.
+    EXPECT_GE(r.rate, method == KeypointMethod::kLsp ? 0.45 : 0.5) << KeypointMethodName(method);
   }
 }
 

@@ -4,11 +4,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <unordered_map>
 #include <vector>
 
 #include "percept/cloud/kdtree.h"
+#include "percept/cloud/normals.h"
 #include "percept/core/parallel.h"
 #include "percept/core/strings.h"
 
@@ -122,18 +124,82 @@ StatusOr<std::vector<int>> IssKeypoints(const PointSet& cloud, const KeypointOpt
   return out;
 }
 
+// Local surface patches (see keypoints.h): shape-index extrema.
+StatusOr<std::vector<int>> LspKeypoints(const PointSet& cloud, const KeypointOptions& o) {
+  if (!cloud.HasNormals()) {
+    return InvalidArgument("keypoints: lsp needs normals (its shape index comes from the "
+                           "principal curvatures)");
+  }
+  cloud::NormalOptions no;
+  no.k = 30;
+  no.radius = o.radius / 2;
+  no.threads = o.threads;
+  PERCEPT_ASSIGN_OR_RETURN(const cloud::Curvatures curv, cloud::PrincipalCurvatures(cloud, no));
+  const Eigen::Index n = cloud.positions.cols();
+  Eigen::VectorXd shape_index(n);
+  std::vector<char> curved(static_cast<size_t>(n), 0);
+  const double min_curvedness = 1.0 / (20.0 * o.radius);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const double k1 = curv.k1(i), k2 = curv.k2(i);
+    if (!std::isfinite(k1) || !std::isfinite(k2) || !Finite(cloud, i)) {
+      shape_index(i) = std::numeric_limits<double>::quiet_NaN();
+      continue;
+    }
+    // atan2 keeps the umbilic case (k1 == k2) defined: a cap, 0 or 1.
+    shape_index(i) = 0.5 - std::atan2(k1 + k2, k1 - k2) / M_PI;
+    curved[static_cast<size_t>(i)] = std::sqrt((k1 * k1 + k2 * k2) / 2) >= min_curvedness;
+  }
+  const double nms = o.non_max_radius > 0 ? o.non_max_radius : o.radius;
+  const cloud::KdTree tree(cloud.positions, 12, o.threads);
+  const int workers = ResolveThreads(o.threads, static_cast<size_t>(n));
+  std::vector<std::vector<int>> idx(static_cast<size_t>(workers));
+  std::vector<std::vector<double>> d2(static_cast<size_t>(workers));
+  std::vector<char> keep(static_cast<size_t>(n), 0);
+  PERCEPT_RETURN_IF_ERROR(ParallelFor(static_cast<size_t>(n), workers, [&](size_t i, int w) {
+    if (!curved[i] || !std::isfinite(shape_index(static_cast<Eigen::Index>(i)))) {
+      return Status::Ok();
+    }
+    tree.Radius(cloud.positions.col(static_cast<Eigen::Index>(i)), nms, &idx[w], &d2[w]);
+    if (static_cast<int>(idx[w].size()) < o.min_neighbors) return Status::Ok();
+    const double si = shape_index(static_cast<Eigen::Index>(i));
+    double sum = 0;
+    int count = 0;
+    bool is_max = true, is_min = true;
+    for (int j : idx[w]) {
+      const double sj = shape_index(j);
+      if (!std::isfinite(sj)) continue;
+      sum += sj;
+      ++count;
+      if (j == static_cast<int>(i)) continue;
+      // Ties go to the lower index, so that a flat run keeps one point.
+      if (sj > si || (sj == si && j < static_cast<int>(i))) is_max = false;
+      if (sj < si || (sj == si && j < static_cast<int>(i))) is_min = false;
+    }
+    const double mean = count > 0 ? sum / count : si;
+    keep[i] = (is_max && si >= (1 + o.lsp_alpha) * mean) || (is_min && si <= (1 - o.lsp_beta) * mean);
+    return Status::Ok();
+  }));
+  std::vector<int> out;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    if (keep[static_cast<size_t>(i)]) out.push_back(static_cast<int>(i));
+  }
+  return out;
+}
+
 }  // namespace
 
 StatusOr<KeypointMethod> KeypointMethodFromName(const std::string& name) {
   if (name == "uniform") return KeypointMethod::kUniform;
   if (name == "iss") return KeypointMethod::kIss;
-  return InvalidArgument("unknown keypoint method '" + name + "' (accepted: uniform, iss)");
+  if (name == "lsp") return KeypointMethod::kLsp;
+  return InvalidArgument("unknown keypoint method '" + name + "' (accepted: uniform, iss, lsp)");
 }
 
 const char* KeypointMethodName(KeypointMethod method) {
   switch (method) {
     case KeypointMethod::kUniform: return "uniform";
     case KeypointMethod::kIss: return "iss";
+    case KeypointMethod::kLsp: return "lsp";
   }
   return "?";
 }
@@ -151,6 +217,10 @@ Status KeypointOptions::Check() const {
     return InvalidArgument("keypoints: gamma21 and gamma32 must be in (0, 1], got " +
                            FormatNumber(gamma21) + " and " + FormatNumber(gamma32));
   }
+  if (!(lsp_alpha >= 0 && lsp_alpha < 10) || !(lsp_beta >= 0 && lsp_beta <= 1)) {
+    return InvalidArgument("keypoints: lsp_alpha must be in [0, 10) and lsp_beta in [0, 1], got " +
+                           FormatNumber(lsp_alpha) + " and " + FormatNumber(lsp_beta));
+  }
   if (min_neighbors < 3) {
     return InvalidArgument("keypoints: min_neighbors must be >= 3, got " +
                            std::to_string(min_neighbors));
@@ -166,6 +236,7 @@ StatusOr<std::vector<int>> DetectKeypoints(const PointSet& cloud, const Keypoint
   PERCEPT_RETURN_IF_ERROR(options.Check());
   if (cloud.empty()) return std::vector<int>{};
   if (options.method == KeypointMethod::kUniform) return UniformKeypoints(cloud, options.radius);
+  if (options.method == KeypointMethod::kLsp) return LspKeypoints(cloud, options);
   return IssKeypoints(cloud, options);
 }
 

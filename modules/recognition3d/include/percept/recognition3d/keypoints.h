@@ -9,6 +9,14 @@
 //            l3/l2 < gamma32 (no repeated axis, so a frame can be fixed);
 //            its saliency is l3; candidates that are not the largest l3
 //            within `non_max_radius` are suppressed.
+//   lsp      local surface patches (Chen & Bhanu 2007): the shape index
+//            SI = 1/2 - atan((k1 + k2) / (k1 - k2)) / pi in [0, 1] from the
+//            principal curvatures (the cloud module's quadric fits within
+//            radius / 2; needs normals); a point is a keypoint when its SI is
+//            the largest or smallest within `non_max_radius` and at least
+//            (1 + lsp_alpha) or at most (1 - lsp_beta) times the mean there,
+//            where the surface bends (curvedness sqrt((k1^2 + k2^2) / 2) of at
+//            least 1 / (20 radius)).
 //
 // Keypoints are indices into the cloud. Repeatability is measured on a
 // model/scene pair with a known model->scene pose: a model keypoint is
@@ -27,21 +35,23 @@
 
 namespace percept::recognition3d {
 
-enum class KeypointMethod { kUniform, kIss };
+enum class KeypointMethod { kUniform, kIss, kLsp };
 
-// "uniform", "iss". InvalidArgument naming the accepted names otherwise.
+// "uniform", "iss", "lsp". InvalidArgument naming the accepted names otherwise.
 StatusOr<KeypointMethod> KeypointMethodFromName(const std::string& name);
 const char* KeypointMethodName(KeypointMethod method);
 
 struct KeypointOptions {
   KeypointMethod method = KeypointMethod::kUniform;
-  // uniform: the cell size; iss: the salient radius (metres, > 0).
+  // uniform: the cell size; iss, lsp: the salient radius (metres, > 0).
   double radius = 0.01;
-  // iss: non-maximum suppression radius; 0: radius.
+  // iss, lsp: non-maximum suppression radius; 0: radius.
   double non_max_radius = 0;
   double gamma21 = 0.975;  // iss: in (0, 1]
   double gamma32 = 0.975;  // iss: in (0, 1]
-  int min_neighbors = 5;   // iss: fewer neighbours within radius: not a keypoint
+  int min_neighbors = 5;   // iss, lsp: fewer neighbours within radius: not a keypoint
+  double lsp_alpha = 0.35; // lsp: Chen & Bhanu's alpha and beta
+  double lsp_beta = 0.35;
   int threads = 0;         // 0 = all cores
   Status Check() const;
 };
