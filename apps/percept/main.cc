@@ -481,8 +481,8 @@ int main(int argc, char** argv) {
   recognize->add_option("--grouping", recognize_args.grouping,
                         "--method local: consistency (geometric) or hough (votes in SHOT's frames)")
       ->check(CLI::IsMember({"consistency", "hough"}));
-  recognize->add_option("--keypoints", recognize_args.keypoints, "uniform, iss or lsp")
-      ->check(CLI::IsMember({"uniform", "iss", "lsp"}));
+  recognize->add_option("--keypoints", recognize_args.keypoints, "uniform, iss, lsp or harris")
+      ->check(CLI::IsMember({"uniform", "iss", "lsp", "harris"}));
   recognize->add_option("--descriptor", recognize_args.descriptor, "shot, fpfh or spin")
       ->check(CLI::IsMember({"shot", "fpfh", "spin"}));
   recognize->add_option("--units", recognize_args.units, "units of the model files")
@@ -510,8 +510,8 @@ int main(int argc, char** argv) {
   train3d->add_option("--out", train3d_args.out, "the library file to write")->required();
   train3d->add_option("--units", train3d_args.units, "units of the model files")
       ->check(CLI::IsMember({"m", "cm", "mm"}));
-  train3d->add_option("--keypoints", train3d_args.keypoints, "uniform, iss or lsp")
-      ->check(CLI::IsMember({"uniform", "iss", "lsp"}));
+  train3d->add_option("--keypoints", train3d_args.keypoints, "uniform, iss, lsp or harris")
+      ->check(CLI::IsMember({"uniform", "iss", "lsp", "harris"}));
   train3d->add_option("--descriptor", train3d_args.descriptor, "shot, fpfh or spin")
       ->check(CLI::IsMember({"shot", "fpfh", "spin"}));
   train3d->add_option("--keypoint-radius", train3d_args.keypoint_radius,

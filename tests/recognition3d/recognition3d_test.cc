@@ -131,8 +131,8 @@ TEST(Keypoints, IssAvoidsFaceInteriors) {
 
 // LSP on a flat sheet with three Gaussian bumps (exact normals): keypoints
 // only where the surface bends, and one at each bump's top (a cap, the
-// largest shape index around).
-TEST(Keypoints, LspFindsTheBumpsAndNotThePlane) {
+// largest shape index around). Then Harris 3D.
+TEST(Keypoints, LspAndHarrisFindTheBumpsAndNotThePlane) {
   const Eigen::Vector2d bumps[3] = {{-0.1, -0.08}, {0.09, -0.05}, {0.0, 0.1}};
   const double height = 0.03, sigma = 0.02;
   auto z = [&](double x, double y, Eigen::Vector2d* grad) {
@@ -180,6 +180,20 @@ TEST(Keypoints, LspFindsTheBumpsAndNotThePlane) {
   // Without normals it is refused.
   PointSet bare = sheet;
   bare.normals.resize(3, 0);
+  EXPECT_FALSE(DetectKeypoints(bare, ko).ok());
+
+  // Harris 3D on the same sheet: where the normals turn in two directions,
+  // which is on the bumps, never on the flat sheet.
+  ko.method = KeypointMethod::kHarris;
+  auto harris = DetectKeypoints(sheet, ko);
+  ASSERT_TRUE(harris.ok()) << harris.status().ToString();
+  EXPECT_FALSE(harris->empty());
+  for (int k : *harris) {
+    const Eigen::Vector2d p = sheet.positions.col(k).head<2>();
+    double closest = 1e9;
+    for (const Eigen::Vector2d& b : bumps) closest = std::min(closest, (p - b).norm());
+    EXPECT_LT(closest, 3 * sigma) << "a Harris keypoint on the flat sheet at " << p.transpose();
+  }
   EXPECT_FALSE(DetectKeypoints(bare, ko).ok());
 }
 

@@ -201,7 +201,8 @@ TEST(RecognitionData, KeypointRepeatabilityOnTheMilkPair) {
   ASSERT_TRUE(cloud::EstimateNormals(&*surface, no).ok());
   *surface = cloud::RemoveNonFinite(*surface);
   const Eigen::Matrix4d* truth = &milk.truth;
-  for (KeypointMethod method : {KeypointMethod::kUniform, KeypointMethod::kIss, KeypointMethod::kLsp}) {
+  for (KeypointMethod method : {KeypointMethod::kUniform, KeypointMethod::kIss, KeypointMethod::kLsp,
+                                KeypointMethod::kHarris}) {
     KeypointOptions ko;
     ko.method = method;
     ko.radius = model->options.keypoint_radius;
@@ -214,8 +215,10 @@ TEST(RecognitionData, KeypointRepeatabilityOnTheMilkPair) {
                 KeypointMethodName(method), r.model_keypoints, r.visible, r.repeated, r.rate);
     // The model is a part of the scene: every model keypoint is visible.
     EXPECT_EQ(r.visible, r.model_keypoints);
-    // Measured 2026-12-14: uniform 0.856, ISS 0.643; 2026-12-23: LSP 0.590.
-    EXPECT_GE(r.rate, method == KeypointMethod::kLsp ? 0.45 : 0.5) << KeypointMethodName(method);
+    // Measured 2026-12-14: uniform 0.856, ISS 0.643; 2026-12-23: LSP 0.590,
+    // Harris 3D 0.548 (31 keypoints).
+    const bool curvature_based = method == KeypointMethod::kLsp || method == KeypointMethod::kHarris;
+    EXPECT_GE(r.rate, curvature_based ? 0.45 : 0.5) << KeypointMethodName(method);
   }
 }
 

@@ -13,6 +13,7 @@
 #include "percept/cloud/normals.h"
 #include "percept/core/parallel.h"
 #include "percept/core/strings.h"
+#include "pcl_keypoints.h"
 
 namespace percept::recognition3d {
 namespace {
@@ -192,7 +193,9 @@ StatusOr<KeypointMethod> KeypointMethodFromName(const std::string& name) {
   if (name == "uniform") return KeypointMethod::kUniform;
   if (name == "iss") return KeypointMethod::kIss;
   if (name == "lsp") return KeypointMethod::kLsp;
-  return InvalidArgument("unknown keypoint method '" + name + "' (accepted: uniform, iss, lsp)");
+  if (name == "harris") return KeypointMethod::kHarris;
+  return InvalidArgument("unknown keypoint method '" + name +
+                         "' (accepted: uniform, iss, lsp, harris)");
 }
 
 const char* KeypointMethodName(KeypointMethod method) {
@@ -200,6 +203,7 @@ const char* KeypointMethodName(KeypointMethod method) {
     case KeypointMethod::kUniform: return "uniform";
     case KeypointMethod::kIss: return "iss";
     case KeypointMethod::kLsp: return "lsp";
+    case KeypointMethod::kHarris: return "harris";
   }
   return "?";
 }
@@ -221,6 +225,10 @@ Status KeypointOptions::Check() const {
     return InvalidArgument("keypoints: lsp_alpha must be in [0, 10) and lsp_beta in [0, 1], got " +
                            FormatNumber(lsp_alpha) + " and " + FormatNumber(lsp_beta));
   }
+  if (!(harris_threshold >= 0) || !std::isfinite(harris_threshold)) {
+    return InvalidArgument("keypoints: harris_threshold must be a finite value >= 0, got " +
+                           FormatNumber(harris_threshold));
+  }
   if (min_neighbors < 3) {
     return InvalidArgument("keypoints: min_neighbors must be >= 3, got " +
                            std::to_string(min_neighbors));
@@ -237,6 +245,25 @@ StatusOr<std::vector<int>> DetectKeypoints(const PointSet& cloud, const Keypoint
   if (cloud.empty()) return std::vector<int>{};
   if (options.method == KeypointMethod::kUniform) return UniformKeypoints(cloud, options.radius);
   if (options.method == KeypointMethod::kLsp) return LspKeypoints(cloud, options);
+  if (options.method == KeypointMethod::kHarris) {
+    if (!cloud.HasNormals()) return InvalidArgument("keypoints: harris needs normals");
+    // Finite points only (PCL's search would trip on the others).
+    std::vector<int> finite;
+    for (Eigen::Index i = 0; i < cloud.positions.cols(); ++i) {
+      if (Finite(cloud, i) && cloud.normals.col(i).allFinite()) finite.push_back(static_cast<int>(i));
+    }
+    Eigen::Matrix3Xf points(3, static_cast<Eigen::Index>(finite.size()));
+    Eigen::Matrix3Xf normals(3, points.cols());
+    for (size_t k = 0; k < finite.size(); ++k) {
+      points.col(static_cast<Eigen::Index>(k)) = cloud.positions.col(finite[k]).cast<float>();
+      normals.col(static_cast<Eigen::Index>(k)) = cloud.normals.col(finite[k]);
+    }
+    PERCEPT_ASSIGN_OR_RETURN(std::vector<int> kp,
+                             internal::HarrisKeypoints(points, normals, options.radius,
+                                                       options.harris_threshold, options.threads));
+    for (int& k : kp) k = finite[static_cast<size_t>(k)];
+    return kp;
+  }
   return IssKeypoints(cloud, options);
 }
 

@@ -139,8 +139,8 @@ pipeline::StageDef Recognize3dStage() {
       ParamSpec::Enum("units", "m", {"m", "cm", "mm"}).Doc("units of the model files"),
       ParamSpec::Enum("descriptor", "shot", {"shot", "fpfh", "spin"}).Doc(
           "local descriptor: SHOT (352), FPFH (33) or spin images (153)"),
-      ParamSpec::Enum("keypoints", "uniform", {"uniform", "iss", "lsp"}).Doc(
-          "keypoints: uniform sampling, intrinsic shape signatures or local surface patches"),
+      ParamSpec::Enum("keypoints", "uniform", {"uniform", "iss", "lsp", "harris"}).Doc(
+          "keypoints: uniform sampling, intrinsic shape signatures, local surface patches or Harris 3D"),
       ParamSpec::Double("model_voxel", 0).Range(0, 1e3).Doc(
           "model surface voxel in metres; 0: diameter / 100"),
       ParamSpec::Double("keypoint_radius", 0).Range(0, 1e3).Doc(

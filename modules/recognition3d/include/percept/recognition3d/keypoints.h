@@ -17,6 +17,9 @@
 //            (1 + lsp_alpha) or at most (1 - lsp_beta) times the mean there,
 //            where the surface bends (curvedness sqrt((k1^2 + k2^2) / 2) of at
 //            least 1 / (20 radius)).
+//   harris   Harris 3D (PCL's HarrisKeypoint3D): the Harris response of the
+//            covariance of the normals within `radius`, above
+//            harris_threshold, non-maxima suppressed (needs normals).
 //
 // Keypoints are indices into the cloud. Repeatability is measured on a
 // model/scene pair with a known model->scene pose: a model keypoint is
@@ -35,15 +38,15 @@
 
 namespace percept::recognition3d {
 
-enum class KeypointMethod { kUniform, kIss, kLsp };
+enum class KeypointMethod { kUniform, kIss, kLsp, kHarris };
 
-// "uniform", "iss", "lsp". InvalidArgument naming the accepted names otherwise.
+// "uniform", "iss", "lsp", "harris". InvalidArgument naming the accepted names otherwise.
 StatusOr<KeypointMethod> KeypointMethodFromName(const std::string& name);
 const char* KeypointMethodName(KeypointMethod method);
 
 struct KeypointOptions {
   KeypointMethod method = KeypointMethod::kUniform;
-  // uniform: the cell size; iss, lsp: the salient radius (metres, > 0).
+  // uniform: the cell size; iss, lsp, harris: the salient radius (metres, > 0).
   double radius = 0.01;
   // iss, lsp: non-maximum suppression radius; 0: radius.
   double non_max_radius = 0;
@@ -52,6 +55,7 @@ struct KeypointOptions {
   int min_neighbors = 5;   // iss, lsp: fewer neighbours within radius: not a keypoint
   double lsp_alpha = 0.35; // lsp: Chen & Bhanu's alpha and beta
   double lsp_beta = 0.35;
+  double harris_threshold = 1e-6;  // harris: the smallest response kept
   int threads = 0;         // 0 = all cores
   Status Check() const;
 };
