@@ -2,12 +2,17 @@
 // (../shared/datasets/3d/recognition; skipped when absent), and bad input.
 #include <filesystem>
 #include <fstream>
+#include <cstring>
+#include <random>
 #include <string>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
 #include "integration/run_util.h"
+#include "percept/cloud/io.h"
+#include "percept/core/atomic_file.h"
+#include "percept/core/ply.h"
 #include "percept/cloud/registration.h"
 
 namespace percept {
@@ -121,6 +126,69 @@ TEST(RecognizeCli, AFolderOfModelsOfDifferentSizes) {
   ASSERT_GE(d["detections"].size(), 1u);
   EXPECT_EQ(d["detections"][0]["model"], "milk");
   for (const auto& det : d["detections"]) EXPECT_NE(det["model"], "bunny");
+}
+
+// keypoints_3d -> descriptors_3d in a pipeline: a curved cloud (an
+// ellipsoid), uniform keypoints, FPFH at each; descriptors.bin read back by
+// hand (its documented layout).
+TEST(Features3dStages, KeypointsThenDescriptorsWriteTheDocumentedFiles) {
+  const std::string dir = FreshDir("features");
+  std::mt19937_64 rng(4);
+  std::normal_distribution<double> g(0, 1);
+  PointSet cloud;
+  cloud.positions.resize(3, 20000);
+  for (Eigen::Index i = 0; i < 20000; ++i) {
+    const Eigen::Vector3d u = Eigen::Vector3d(g(rng), g(rng), g(rng)).normalized();
+    cloud.positions.col(i) = u.cwiseProduct(Eigen::Vector3d(0.1, 0.07, 0.05)) + Eigen::Vector3d(0, 0, 1);
+  }
+  ASSERT_TRUE(WriteFileAtomic(dir + "/cloud.ply", PointSetToPly(cloud, true)).ok());
+  std::ofstream(dir + "/f.yaml") << "version: 1\nstages:\n  - load_cloud: {path: cloud.ply}\n"
+                                    "  - keypoints_3d: {method: uniform}\n"
+                                    "  - descriptors_3d: {descriptor: fpfh}\n";
+  const auto r = RunPercept({"run", dir + "/f.yaml", "--workspace", dir + "/ws"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  auto kp = cloud::ReadCloud(dir + "/ws/keypoints_3d/keypoints/keypoints.ply");
+  ASSERT_TRUE(kp.ok()) << kp.status().ToString();
+  ASSERT_GT(kp->size(), 20u);
+  std::ifstream in(dir + "/ws/descriptors_3d/descriptors.bin", std::ios::binary);
+  ASSERT_TRUE(in);
+  char magic[8];
+  uint32_t version = 0, type = 9, bins = 0;
+  uint64_t count = 0;
+  in.read(magic, 8);
+  in.read(reinterpret_cast<char*>(&version), 4);
+  in.read(reinterpret_cast<char*>(&type), 4);
+  in.read(reinterpret_cast<char*>(&bins), 4);
+  in.read(reinterpret_cast<char*>(&count), 8);
+  EXPECT_EQ(std::string(magic, 8), "PRCPTD3D");
+  EXPECT_EQ(version, 1u);
+  EXPECT_EQ(type, 1u);  // fpfh
+  ASSERT_EQ(bins, 33u);
+  ASSERT_EQ(count, kp->size());
+  size_t valid = 0;
+  for (uint64_t k = 0; k < count; ++k) {
+    double xyz[3];
+    uint8_t ok = 0;
+    float h[33];
+    in.read(reinterpret_cast<char*>(xyz), sizeof(xyz));
+    in.read(reinterpret_cast<char*>(&ok), 1);
+    in.read(reinterpret_cast<char*>(h), sizeof(h));
+    ASSERT_TRUE(in) << "record " << k;
+    const Eigen::Vector3d at = kp->World(static_cast<size_t>(k));
+    EXPECT_NEAR((Eigen::Vector3d(xyz[0], xyz[1], xyz[2]) - at).norm(), 0, 1e-9) << k;
+    if (!ok) continue;
+    ++valid;
+    // FPFH: three sub-histograms of 11 bins, each normalised to 100.
+    double sum = 0;
+    for (float v : h) sum += v;
+    EXPECT_NEAR(sum, 300.0, 0.1) << k;
+  }
+  in.peek();
+  EXPECT_TRUE(in.eof()) << "bytes after the last record";
+  EXPECT_GT(valid, count / 2);
+  std::ifstream js(dir + "/ws/descriptors_3d/descriptors.json");
+  const nlohmann::json summary = nlohmann::json::parse(js);
+  EXPECT_EQ(summary["valid"].get<size_t>(), valid);
 }
 
 TEST(RecognizeCli, BadInputIsAUsageError) {

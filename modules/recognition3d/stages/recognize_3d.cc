@@ -16,6 +16,7 @@
 #include "percept/recognition3d/model_io.h"
 #include "percept/recognition3d/recognizer.h"
 #include "percept/stages/recognition3d.h"
+#include "recognition3d_stages_internal.h"
 
 namespace percept::stages {
 namespace {
@@ -193,7 +194,10 @@ pipeline::StageDef Recognize3dStage() {
 }  // namespace
 
 Status RegisterRecognition3dStages(pipeline::StageRegistry& registry) {
-  return registry.Register(Recognize3dStage());
+  for (auto make : {Recognize3dStage, Keypoints3dStage, Descriptors3dStage}) {
+    PERCEPT_RETURN_IF_ERROR(registry.Register(make()));
+  }
+  return Status::Ok();
 }
 
 }  // namespace percept::stages

@@ -1,4 +1,5 @@
-// Stage adapters of module recognition3d: recognize_3d. The CLI calls
+// Stage adapters of module recognition3d: recognize_3d, keypoints_3d,
+// descriptors_3d. The CLI calls
 // RegisterRecognition3dStages once.
 #pragma once
 
