@@ -483,8 +483,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"consistency", "hough"}));
   recognize->add_option("--keypoints", recognize_args.keypoints, "uniform, iss, lsp or harris")
       ->check(CLI::IsMember({"uniform", "iss", "lsp", "harris"}));
-  recognize->add_option("--descriptor", recognize_args.descriptor, "shot, fpfh or spin")
-      ->check(CLI::IsMember({"shot", "fpfh", "spin"}));
+  recognize->add_option("--descriptor", recognize_args.descriptor, "shot, fpfh, spin, pfh or 3dsc")
+      ->check(CLI::IsMember({"shot", "fpfh", "spin", "pfh", "3dsc"}));
   recognize->add_option("--units", recognize_args.units, "units of the model files")
       ->check(CLI::IsMember({"m", "cm", "mm"}));
   recognize->add_option("--scene-units", recognize_args.scene_units, "units of the scene file")
@@ -512,8 +512,8 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"m", "cm", "mm"}));
   train3d->add_option("--keypoints", train3d_args.keypoints, "uniform, iss, lsp or harris")
       ->check(CLI::IsMember({"uniform", "iss", "lsp", "harris"}));
-  train3d->add_option("--descriptor", train3d_args.descriptor, "shot, fpfh or spin")
-      ->check(CLI::IsMember({"shot", "fpfh", "spin"}));
+  train3d->add_option("--descriptor", train3d_args.descriptor, "shot, fpfh, spin, pfh or 3dsc")
+      ->check(CLI::IsMember({"shot", "fpfh", "spin", "pfh", "3dsc"}));
   train3d->add_option("--keypoint-radius", train3d_args.keypoint_radius,
                       "keypoint cell in metres (0: model diameter / 20)")
       ->check(CLI::Range(0.0, 1e3));

@@ -247,7 +247,8 @@ TEST_P(Invariance, DescriptorsOfARigidCopyAgree) {
   const PointSet moved = Transformed(points, m);
   DescriptorOptions o;
   o.type = GetParam();
-  o.radius = 0.04;
+  // PFH is quadratic in the neighbours (80 s at 4 cm here): a smaller radius.
+  o.radius = GetParam() == DescriptorType::kPfh ? 0.015 : 0.04;
   auto a = ComputeDescriptors(points, *kp, o);
   auto b = ComputeDescriptors(moved, *kp, o);
   ASSERT_TRUE(a.ok()) << a.status().ToString();
@@ -276,7 +277,8 @@ TEST_P(Invariance, DescriptorsOfARigidCopyAgree) {
 
 INSTANTIATE_TEST_SUITE_P(Types, Invariance,
                          ::testing::Values(DescriptorType::kShot, DescriptorType::kFpfh,
-                                           DescriptorType::kSpin),
+                                           DescriptorType::kSpin, DescriptorType::kPfh,
+                                           DescriptorType::kShapeContext),
                          [](const auto& info) { return std::string(DescriptorTypeName(info.param)); });
 
 TEST(Descriptors, MatchingACopyFindsItself) {

@@ -77,7 +77,9 @@ StatusOr<DescriptorType> DescriptorTypeFromName(const std::string& name) {
   if (name == "shot") return DescriptorType::kShot;
   if (name == "fpfh") return DescriptorType::kFpfh;
   if (name == "spin") return DescriptorType::kSpin;
-  return InvalidArgument("unknown descriptor '" + name + "' (accepted: shot, fpfh, spin)");
+  if (name == "pfh") return DescriptorType::kPfh;
+  if (name == "3dsc") return DescriptorType::kShapeContext;
+  return InvalidArgument("unknown descriptor '" + name + "' (accepted: shot, fpfh, spin, pfh, 3dsc)");
 }
 
 const char* DescriptorTypeName(DescriptorType type) {
@@ -85,6 +87,8 @@ const char* DescriptorTypeName(DescriptorType type) {
     case DescriptorType::kShot: return "shot";
     case DescriptorType::kFpfh: return "fpfh";
     case DescriptorType::kSpin: return "spin";
+    case DescriptorType::kPfh: return "pfh";
+    case DescriptorType::kShapeContext: return "3dsc";
   }
   return "?";
 }
@@ -114,6 +118,8 @@ int DescriptorSize(const DescriptorOptions& options) {
     case DescriptorType::kShot: return 352;
     case DescriptorType::kFpfh: return 33;
     case DescriptorType::kSpin: return (options.spin_width + 1) * (2 * options.spin_width + 1);
+    case DescriptorType::kPfh: return 125;
+    case DescriptorType::kShapeContext: return 1960;
   }
   return 0;
 }
@@ -195,8 +201,11 @@ StatusOr<Descriptors> ComputeDescriptors(const PointSet& surface, const std::vec
   for (Eigen::Index j = 0; j < safe_normals.cols(); ++j) {
     if (!safe_normals.col(j).allFinite()) safe_normals.col(j) = Eigen::Vector3f::UnitZ();
   }
-  PERCEPT_RETURN_IF_ERROR(internal::ComputePclDescriptors(local.cast<float>(), safe_normals,
-                                                          kp_safe, options, &out));
+  const bool more = options.type == DescriptorType::kPfh || options.type == DescriptorType::kShapeContext;
+  PERCEPT_RETURN_IF_ERROR(more ? internal::ComputeMorePclDescriptors(local.cast<float>(), safe_normals,
+                                                                     kp_safe, options, &out)
+                               : internal::ComputePclDescriptors(local.cast<float>(), safe_normals,
+                                                                 kp_safe, options, &out));
   for (size_t k = 0; k < keypoints.size(); ++k) out.valid[k] = out.valid[k] && enough[k];
   return out;
 }

@@ -275,8 +275,8 @@ StatusOr<std::vector<Model>> ReadModelLibrary(const std::string& path) {
     const size_t type_at = r.offset();
     PERCEPT_RETURN_IF_ERROR(r.Get(&descriptor, "the descriptor type"));
     PERCEPT_RETURN_IF_ERROR(r.Get(&keypoints, "the keypoint method"));
-    if (descriptor > 2 || keypoints > 3) {
-      return r.Error(type_at, "expected a descriptor type 0-2 and a keypoint method 0-3, got " +
+    if (descriptor > 4 || keypoints > 3) {
+      return r.Error(type_at, "expected a descriptor type 0-4 and a keypoint method 0-3, got " +
                                   std::to_string(descriptor) + " and " + std::to_string(keypoints));
     }
     m.options.descriptor = static_cast<DescriptorType>(descriptor);

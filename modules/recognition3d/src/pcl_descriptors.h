@@ -1,6 +1,7 @@
-// Private: the descriptors that run on PCL (pcl_descriptors.cc is the only
-// translation unit of percept_recognition3d that includes PCL's feature
-// headers; each such unit costs about 20 s and 1 GB to compile).
+// Private: the descriptors that run on PCL (pcl_descriptors.cc: SHOT and
+// FPFH; pcl_descriptors_more.cc: PFH and the unique shape context; each
+// unit that includes PCL's feature headers costs about 20 s and 1 GB to
+// compile).
 #pragma once
 
 #include <vector>
@@ -19,5 +20,10 @@ namespace percept::recognition3d::internal {
 Status ComputePclDescriptors(const Eigen::Matrix3Xf& surface, const Eigen::Matrix3Xf& normals,
                              const std::vector<int>& keypoints, const DescriptorOptions& options,
                              Descriptors* out);
+
+// PFH or the 3D shape context (options.type kPfh, kShapeContext), as above.
+Status ComputeMorePclDescriptors(const Eigen::Matrix3Xf& surface, const Eigen::Matrix3Xf& normals,
+                                 const std::vector<int>& keypoints,
+                                 const DescriptorOptions& options, Descriptors* out);
 
 }  // namespace percept::recognition3d::internal

@@ -168,10 +168,10 @@ pipeline::StageDef Descriptors3dStage() {
   def.type = "descriptors_3d";
   def.module = "recognition3d";
   def.version = 1;
-  def.summary = "Local 3D descriptors at keypoints: SHOT, FPFH or spin images";
+  def.summary = "Local 3D descriptors at keypoints: SHOT, FPFH, spin images, PFH or 3D shape context";
   def.params = {
-      ParamSpec::Enum("descriptor", "shot", {"shot", "fpfh", "spin"}).Doc(
-          "SHOT (352), FPFH (33) or spin images (153)"),
+      ParamSpec::Enum("descriptor", "shot", {"shot", "fpfh", "spin", "pfh", "3dsc"}).Doc(
+          "SHOT (352), FPFH (33), spin images (153), PFH (125) or 3D shape context (1960)"),
       ParamSpec::Double("radius", 0).Range(0, 1e3).Doc(
           "support radius in metres; 0: the surface's diameter / 5"),
   };

@@ -138,8 +138,9 @@ pipeline::StageDef Recognize3dStage() {
           "a model file, a folder of them (meshes .ply .obj .stl .off; clouds .ply .pcd .xyz), "
           "or a model library from `percept train-3d`"),
       ParamSpec::Enum("units", "m", {"m", "cm", "mm"}).Doc("units of the model files"),
-      ParamSpec::Enum("descriptor", "shot", {"shot", "fpfh", "spin"}).Doc(
-          "local descriptor: SHOT (352), FPFH (33) or spin images (153)"),
+      ParamSpec::Enum("descriptor", "shot", {"shot", "fpfh", "spin", "pfh", "3dsc"}).Doc(
+          "local descriptor: SHOT (352), FPFH (33), spin images (153), PFH (125) or 3D shape "
+          "context (1960)"),
       ParamSpec::Enum("keypoints", "uniform", {"uniform", "iss", "lsp", "harris"}).Doc(
           "keypoints: uniform sampling, intrinsic shape signatures, local surface patches or Harris 3D"),
       ParamSpec::Double("model_voxel", 0).Range(0, 1e3).Doc(

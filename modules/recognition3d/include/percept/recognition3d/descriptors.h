@@ -8,9 +8,15 @@
 //         its distance from the keypoint's normal line and beta = its
 //         signed height along the normal, binned on a (width + 1) x
 //         (2 width + 1) grid; 153 bins for width 8.
+//   pfh   point feature histograms (Rusu 2008): the angle triplets of every
+//         pair of neighbours, 5 x 5 x 5 = 125 bins (quadratic in the
+//         neighbours: slow at large radii).
+//   3dsc  3D shape context with a unique local reference frame (Tombari,
+//         Salti & Di Stefano 2010, PCL's UniqueShapeContext): point counts in
+//         14 azimuth x 14 elevation x 10 log-radius bins, 1960.
 //
-// All three run on PCL (kept in src/pcl_descriptors.cc) behind this
-// interface: each keypoint looks at the `surface` points within `radius`,
+// SHOT, FPFH, PFH and 3dsc run on PCL (src/pcl_descriptors*.cc), spin
+// images are ours, all behind this interface: each keypoint looks at the `surface` points within `radius`,
 // whose normals must be given. A keypoint whose neighbourhood is too small
 // (fewer than `min_neighbors` points, or a histogram that is not finite)
 // is marked invalid; matching skips it.
@@ -31,9 +37,9 @@
 
 namespace percept::recognition3d {
 
-enum class DescriptorType { kShot, kFpfh, kSpin };
+enum class DescriptorType { kShot, kFpfh, kSpin, kPfh, kShapeContext };
 
-// "shot", "fpfh", "spin". InvalidArgument naming the accepted names otherwise.
+// "shot", "fpfh", "spin", "pfh", "3dsc". InvalidArgument naming the accepted names otherwise.
 StatusOr<DescriptorType> DescriptorTypeFromName(const std::string& name);
 const char* DescriptorTypeName(DescriptorType type);
 
@@ -46,7 +52,7 @@ struct DescriptorOptions {
   Status Check() const;
 };
 
-// Bins per descriptor: 352, 33, or (w + 1)(2w + 1) for spin images.
+// Bins per descriptor: 352, 33, (w + 1)(2w + 1) for spin images, 125, 1960.
 int DescriptorSize(const DescriptorOptions& options);
 
 struct Descriptors {
