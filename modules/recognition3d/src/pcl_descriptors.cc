@@ -15,9 +15,7 @@
 #include <pcl/features/shot_omp.h>
 
 namespace percept::recognition3d::internal {
-namespace {
 
-// A histogram is usable when finite and not all zero.
 bool Usable(const float* h, int n) {
   float sum = 0;
   for (int b = 0; b < n; ++b) {
@@ -26,8 +24,6 @@ bool Usable(const float* h, int n) {
   }
   return sum > 0;
 }
-
-}  // namespace
 
 Status ComputePclDescriptors(const Eigen::Matrix3Xf& surface, const Eigen::Matrix3Xf& normals,
                              const std::vector<int>& keypoints, const DescriptorOptions& options,

@@ -13,6 +13,9 @@
 
 namespace percept::recognition3d::internal {
 
+// A histogram is usable when finite and not all zero.
+bool Usable(const float* h, int n);
+
 // SHOT (with its frames) or FPFH at `keypoints` (columns of `surface`), both
 // given relative to one local frame in float. `normals` belong to the
 // surface. Fills out->values, out->valid (finite, non-zero histogram) and,

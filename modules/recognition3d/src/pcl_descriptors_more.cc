@@ -30,13 +30,7 @@ Status ComputeMorePclDescriptors(const Eigen::Matrix3Xf& surface, const Eigen::M
   if (keypoints.empty()) return Status::Ok();
   auto fill = [&](size_t i, const float* h) {
     out->values.col(static_cast<Eigen::Index>(i)) = Eigen::Map<const Eigen::VectorXf>(h, dim);
-    float sum = 0;
-    bool finite = true;
-    for (int b = 0; b < dim; ++b) {
-      finite = finite && std::isfinite(h[b]);
-      sum += std::abs(h[b]);
-    }
-    out->valid[i] = finite && sum > 0;
+    out->valid[i] = Usable(h, dim);
   };
   if (options.type == DescriptorType::kPfh) {
     pcl::PFHEstimation<pcl::PointXYZ, pcl::Normal, pcl::PFHSignature125> est;

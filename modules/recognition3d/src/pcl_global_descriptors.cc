@@ -9,6 +9,7 @@
 
 #include "esf.h"
 #include "pcl_convert.h"
+#include "pcl_descriptors.h"
 #include "percept/recognition3d/global.h"
 
 namespace percept::recognition3d {
@@ -69,7 +70,7 @@ StatusOr<Eigen::VectorXf> ComputeGlobalDescriptor(const PointSet& cloud, GlobalD
     case GlobalDescriptorType::kEsf:
       break;  // above
   }
-  if (!out.allFinite() || out.cwiseAbs().sum() == 0) {
+  if (!internal::Usable(out.data(), static_cast<int>(out.size()))) {
     return FailedPrecondition("global descriptor: the histogram is not finite (degenerate cloud)");
   }
   return out;
