@@ -136,7 +136,6 @@ std::vector<std::vector<int>> GroupByHough(const std::vector<Corr>& corrs,
                                            const Eigen::Vector3d& reference, double bin,
                                            size_t min_size) {
   std::vector<Eigen::Vector3d> votes(corrs.size());
-  std::vector<char> voted(corrs.size(), 0);
   std::unordered_map<int64_t, std::vector<int>> cells;
   auto key = [&](const Eigen::Vector3d& v, int dx, int dy, int dz) {
     const int64_t x = static_cast<int64_t>(std::floor(v.x() / bin)) + dx;
@@ -151,7 +150,6 @@ std::vector<std::vector<int>> GroupByHough(const std::vector<Corr>& corrs,
       continue;
     }
     votes[i] = c.s + c.frame_s * (c.frame_m.transpose() * (reference - c.m));
-    voted[i] = 1;
     cells[key(votes[i], 0, 0, 0)].push_back(static_cast<int>(i));
   }
   std::vector<std::pair<size_t, int64_t>> order;
@@ -607,12 +605,9 @@ Status GlobalHypotheses(const std::vector<Model>& models, const PreparedScene& s
   std::vector<Cluster> clusters;
   for (const std::vector<int>& object : seg.objects) {
     Cluster c;
-    c.cloud.positions.resize(3, static_cast<Eigen::Index>(object.size()));
-    c.cloud.normals.resize(3, static_cast<Eigen::Index>(object.size()));
-    for (size_t k = 0; k < object.size(); ++k) {
-      c.cloud.positions.col(static_cast<Eigen::Index>(k)) = scene.surface.positions.col(object[k]);
-      c.cloud.normals.col(static_cast<Eigen::Index>(k)) = scene.surface.normals.col(object[k]);
-    }
+    std::vector<bool> in_object(scene.surface.size(), false);
+    for (int i : object) in_object[static_cast<size_t>(i)] = true;
+    c.cloud = scene.surface.Select(in_object);  // the object's points, in index order
     if (CloudDiameter(c.cloud) > 1.5 * res.diameter) continue;
     StatusOr<Eigen::VectorXf> d =
         DescribeGlobally(c.cloud, models[0].view_descriptor, viewpoint_local, voxel);
@@ -635,6 +630,9 @@ Status GlobalHypotheses(const std::vector<Model>& models, const PreparedScene& s
       Eigen::Matrix4d pose;  // model local -> scene local
     };
     std::vector<Candidate> candidates;
+    // Each view's points and centroid, made when a cluster first needs them.
+    std::vector<PointSet> view_clouds(model.views.size());
+    std::vector<Eigen::Vector3d> view_centroids(model.views.size());
     for (size_t ci = 0; ci < clusters.size(); ++ci) {
       std::vector<std::pair<double, size_t>> nearest;
       for (size_t v = 0; v < model.views.size(); ++v) {
@@ -647,9 +645,14 @@ Status GlobalHypotheses(const std::vector<Model>& models, const PreparedScene& s
       const size_t k = std::min<size_t>(nearest.size(), static_cast<size_t>(options.global_candidates));
       std::partial_sort(nearest.begin(), nearest.begin() + static_cast<std::ptrdiff_t>(k), nearest.end());
       for (size_t n = 0; n < k; ++n) {
-        const ModelView& view = model.views[nearest[n].second];
-        const PointSet posed = ViewCloud(model.surface, view);
-        const Eigen::Vector3d view_centroid = posed.positions.rowwise().mean();
+        const size_t v = nearest[n].second;
+        const ModelView& view = model.views[v];
+        if (view_clouds[v].empty()) {
+          view_clouds[v] = ViewCloud(model.surface, view);
+          view_centroids[v] = view_clouds[v].positions.rowwise().mean();
+        }
+        const PointSet& posed = view_clouds[v];
+        const Eigen::Vector3d& view_centroid = view_centroids[v];
         // The view's rotation turned from its line of sight onto the
         // cluster's.
         const Eigen::Matrix3d rv = view.cam_from_model.topLeftCorner<3, 3>();
@@ -1068,131 +1071,132 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
   if (global) {
     PERCEPT_RETURN_IF_ERROR(GlobalHypotheses(models, scene, range_image ? &*range_image : nullptr,
                                              viewpoint_local, res, options, &result, &hyps));
-  }
-  for (size_t mi = 0; mi < models.size() && !global; ++mi) {
-    const Model& model = models[mi];
-    const auto match_start = Clock::now();
-    MatchOptions mo = options.matching;
-    mo.max_distance = res.max_descriptor_distance;
-    mo.threads = options.threads;
-    PERCEPT_ASSIGN_OR_RETURN(std::vector<DescriptorMatch> matches,
-                             MatchDescriptors(model.descriptors, scene.descriptors, mo));
-    result.correspondences.push_back(matches.size());
-    result.time_match_s += Seconds(match_start);
+  } else {
+    for (size_t mi = 0; mi < models.size(); ++mi) {
+      const Model& model = models[mi];
+      const auto match_start = Clock::now();
+      MatchOptions mo = options.matching;
+      mo.max_distance = res.max_descriptor_distance;
+      mo.threads = options.threads;
+      PERCEPT_ASSIGN_OR_RETURN(std::vector<DescriptorMatch> matches,
+                               MatchDescriptors(model.descriptors, scene.descriptors, mo));
+      result.correspondences.push_back(matches.size());
+      result.time_match_s += Seconds(match_start);
 
-    const auto hyp_start = Clock::now();
-    std::vector<Corr> corrs;
-    corrs.reserve(matches.size());
-    const bool hough = options.grouping == RecognitionOptions::Grouping::kHough;
-    for (const DescriptorMatch& m : matches) {
-      Corr c{model.surface.positions.col(model.keypoints[static_cast<size_t>(m.model)]),
-             scene.surface.positions.col(scene.keypoints[static_cast<size_t>(m.scene)]),
-             m.distance};
-      if (hough) {
-        c.frame_m = Eigen::Map<const Eigen::Matrix3f>(model.descriptors.frames.col(m.model).data())
-                        .cast<double>();
-        c.frame_s = Eigen::Map<const Eigen::Matrix3f>(scene.descriptors.frames.col(m.scene).data())
-                        .cast<double>();
-      }
-      corrs.push_back(c);
-    }
-    const cloud::KdTree model_tree(model.surface.positions);
-    const size_t min_size = static_cast<size_t>(options.min_cluster_size);
-    std::vector<std::vector<int>> clusters =
-        hough ? GroupByHough(corrs, model.centroid - model.surface.origin, 2 * res.consensus, min_size)
-              : GroupByConsistency(corrs, res.consensus, model.diameter, min_size);
-    // Rigid fits of every cluster (cheap: clusters are small): Umeyama in
-    // our RANSAC at the consensus size. Clusters whose fit keeps fewer than
-    // min_cluster_size inliers are dropped; the max_hypotheses_per_model
-    // with the most inliers go on to ICP and verification.
-    struct Fit {
-      Eigen::Matrix4d pose;
-      size_t inliers = 0;
-      size_t size = 0;
-    };
-    std::vector<Fit> fits(clusters.size());
-    const int workers = ResolveThreads(options.threads, clusters.size());
-    PERCEPT_RETURN_IF_ERROR(ParallelFor(clusters.size(), workers, [&](size_t ci, int) {
-      const std::vector<int>& cluster = clusters[ci];
-      std::vector<Eigen::Vector3d> src, dst;
-      for (int c : cluster) {
-        src.push_back(corrs[static_cast<size_t>(c)].m);
-        dst.push_back(corrs[static_cast<size_t>(c)].s);
-      }
-      geometry::RobustSim3Options ro;
-      ro.max_error = res.consensus;
-      ro.estimate_scale = false;
-      ro.ransac.seed = options.seed + ci;
-      ro.ransac.max_iterations = 2000;
-      auto fit = geometry::EstimateSim3Robust(src, dst, ro);
-      if (!fit.ok()) return Status::Ok();
-      fits[ci].pose = fit->sim3.Matrix();  // scale 1: rigid
-      fits[ci].inliers = fit->num_inliers;
-      fits[ci].size = cluster.size();
-      return Status::Ok();
-    }));
-    std::vector<size_t> ranked;
-    for (size_t ci = 0; ci < fits.size(); ++ci) {
-      if (fits[ci].inliers >= static_cast<size_t>(options.min_cluster_size)) ranked.push_back(ci);
-    }
-    // A quick pre-verification ranks them: on about 256 model points, the
-    // verification's own evidence -- +1 per point with a scene point within
-    // the inlier distance, -1 per point the sensor sees through.
-    std::vector<double> quick(fits.size(), 0);
-    {
-      const size_t stride = std::max<size_t>(1, model.surface.size() / 256);
-      const double inlier2 = res.inlier * res.inlier;
-      PERCEPT_RETURN_IF_ERROR(ParallelFor(ranked.size(), workers, [&](size_t r, int) {
-        const Fit& f = fits[ranked[r]];
-        const Eigen::Matrix3d rot = f.pose.topLeftCorner<3, 3>();
-        const Eigen::Vector3d t = f.pose.topRightCorner<3, 1>();
-        double score = 0;
-        for (size_t i = 0; i < model.surface.size(); i += stride) {
-          const Eigen::Vector3d p = rot * model.surface.positions.col(static_cast<Eigen::Index>(i)) + t;
-          double nn2 = 0;
-          if (scene.tree.Nearest(p, inlier2, &nn2) >= 0) {
-            score += 1;
-            continue;
-          }
-          double scene_range = 0, model_range = 0;
-          if (range_image && range_image->SceneRange(p, &scene_range, &model_range) &&
-              scene_range > model_range + res.inlier) {
-            const Eigen::Vector3d n =
-                rot * model.surface.normals.col(static_cast<Eigen::Index>(i)).cast<double>();
-            if (n.dot(viewpoint_local - p) > 0) score -= 1;
-          }
+      const auto hyp_start = Clock::now();
+      std::vector<Corr> corrs;
+      corrs.reserve(matches.size());
+      const bool hough = options.grouping == RecognitionOptions::Grouping::kHough;
+      for (const DescriptorMatch& m : matches) {
+        Corr c{model.surface.positions.col(model.keypoints[static_cast<size_t>(m.model)]),
+               scene.surface.positions.col(scene.keypoints[static_cast<size_t>(m.scene)]),
+               m.distance};
+        if (hough) {
+          c.frame_m = Eigen::Map<const Eigen::Matrix3f>(model.descriptors.frames.col(m.model).data())
+                          .cast<double>();
+          c.frame_s = Eigen::Map<const Eigen::Matrix3f>(scene.descriptors.frames.col(m.scene).data())
+                          .cast<double>();
         }
-        quick[ranked[r]] = score;
+        corrs.push_back(c);
+      }
+      const cloud::KdTree model_tree(model.surface.positions);
+      const size_t min_size = static_cast<size_t>(options.min_cluster_size);
+      std::vector<std::vector<int>> clusters =
+          hough ? GroupByHough(corrs, model.centroid - model.surface.origin, 2 * res.consensus, min_size)
+                : GroupByConsistency(corrs, res.consensus, model.diameter, min_size);
+      // Rigid fits of every cluster (cheap: clusters are small): Umeyama in
+      // our RANSAC at the consensus size. Clusters whose fit keeps fewer than
+      // min_cluster_size inliers are dropped; the max_hypotheses_per_model
+      // with the most inliers go on to ICP and verification.
+      struct Fit {
+        Eigen::Matrix4d pose;
+        size_t inliers = 0;
+        size_t size = 0;
+      };
+      std::vector<Fit> fits(clusters.size());
+      const int workers = ResolveThreads(options.threads, clusters.size());
+      PERCEPT_RETURN_IF_ERROR(ParallelFor(clusters.size(), workers, [&](size_t ci, int) {
+        const std::vector<int>& cluster = clusters[ci];
+        std::vector<Eigen::Vector3d> src, dst;
+        for (int c : cluster) {
+          src.push_back(corrs[static_cast<size_t>(c)].m);
+          dst.push_back(corrs[static_cast<size_t>(c)].s);
+        }
+        geometry::RobustSim3Options ro;
+        ro.max_error = res.consensus;
+        ro.estimate_scale = false;
+        ro.ransac.seed = options.seed + ci;
+        ro.ransac.max_iterations = 2000;
+        auto fit = geometry::EstimateSim3Robust(src, dst, ro);
+        if (!fit.ok()) return Status::Ok();
+        fits[ci].pose = fit->sim3.Matrix();  // scale 1: rigid
+        fits[ci].inliers = fit->num_inliers;
+        fits[ci].size = cluster.size();
         return Status::Ok();
       }));
+      std::vector<size_t> ranked;
+      for (size_t ci = 0; ci < fits.size(); ++ci) {
+        if (fits[ci].inliers >= static_cast<size_t>(options.min_cluster_size)) ranked.push_back(ci);
+      }
+      // A quick pre-verification ranks them: on about 256 model points, the
+      // verification's own evidence -- +1 per point with a scene point within
+      // the inlier distance, -1 per point the sensor sees through.
+      std::vector<double> quick(fits.size(), 0);
+      {
+        const size_t stride = std::max<size_t>(1, model.surface.size() / 256);
+        const double inlier2 = res.inlier * res.inlier;
+        PERCEPT_RETURN_IF_ERROR(ParallelFor(ranked.size(), workers, [&](size_t r, int) {
+          const Fit& f = fits[ranked[r]];
+          const Eigen::Matrix3d rot = f.pose.topLeftCorner<3, 3>();
+          const Eigen::Vector3d t = f.pose.topRightCorner<3, 1>();
+          double score = 0;
+          for (size_t i = 0; i < model.surface.size(); i += stride) {
+            const Eigen::Vector3d p = rot * model.surface.positions.col(static_cast<Eigen::Index>(i)) + t;
+            double nn2 = 0;
+            if (scene.tree.Nearest(p, inlier2, &nn2) >= 0) {
+              score += 1;
+              continue;
+            }
+            double scene_range = 0, model_range = 0;
+            if (range_image && range_image->SceneRange(p, &scene_range, &model_range) &&
+                scene_range > model_range + res.inlier) {
+              const Eigen::Vector3d n =
+                  rot * model.surface.normals.col(static_cast<Eigen::Index>(i)).cast<double>();
+              if (n.dot(viewpoint_local - p) > 0) score -= 1;
+            }
+          }
+          quick[ranked[r]] = score;
+          return Status::Ok();
+        }));
+      }
+      std::stable_sort(ranked.begin(), ranked.end(),
+                       [&](size_t a, size_t b) { return quick[a] > quick[b]; });
+      // Fits of one instance (within 10 degrees and a fifth of the diameter
+      // of a better-ranked one) would converge to one pose under ICP: only
+      // the best-ranked is refined.
+      const Eigen::Vector3d centroid_local = model.centroid - model.surface.origin;
+      ranked = DistinctPoses(
+          ranked, [&](size_t ci) -> const Eigen::Matrix4d& { return fits[ci].pose; },
+          model.diameter, centroid_local, 10.0, 0.2,
+          static_cast<size_t>(options.max_hypotheses_per_model));
+      // ICP on a crop of the scene and verification, in parallel.
+      std::vector<Hypothesis> model_hyps(ranked.size());
+      std::vector<char> ok(ranked.size(), 0);
+      PERCEPT_RETURN_IF_ERROR(ParallelFor(ranked.size(), workers, [&](size_t hi, int) {
+        if (IsCancelled(options.cancelled)) return Cancelled("recognition cancelled");
+        const Fit& fit = fits[ranked[hi]];
+        Hypothesis h = RefineAndVerify(model, static_cast<int>(mi), fit.pose, model_tree, scene,
+                                       range_image ? &*range_image : nullptr, viewpoint_local, res,
+                                       options);
+        h.detection.correspondences = fit.size;
+        h.detection.ransac_inliers = fit.inliers;
+        model_hyps[hi] = std::move(h);
+        ok[hi] = 1;
+        return Status::Ok();
+      }));
+      AddDistinct(&model_hyps, ok, model, &hyps);
+      result.time_hypotheses_s += Seconds(hyp_start);
     }
-    std::stable_sort(ranked.begin(), ranked.end(),
-                     [&](size_t a, size_t b) { return quick[a] > quick[b]; });
-    // Fits of one instance (within 10 degrees and a fifth of the diameter
-    // of a better-ranked one) would converge to one pose under ICP: only
-    // the best-ranked is refined.
-    const Eigen::Vector3d centroid_local = model.centroid - model.surface.origin;
-    ranked = DistinctPoses(
-        ranked, [&](size_t ci) -> const Eigen::Matrix4d& { return fits[ci].pose; },
-        model.diameter, centroid_local, 10.0, 0.2,
-        static_cast<size_t>(options.max_hypotheses_per_model));
-    // ICP on a crop of the scene and verification, in parallel.
-    std::vector<Hypothesis> model_hyps(ranked.size());
-    std::vector<char> ok(ranked.size(), 0);
-    PERCEPT_RETURN_IF_ERROR(ParallelFor(ranked.size(), workers, [&](size_t hi, int) {
-      if (IsCancelled(options.cancelled)) return Cancelled("recognition cancelled");
-      const Fit& fit = fits[ranked[hi]];
-      Hypothesis h = RefineAndVerify(model, static_cast<int>(mi), fit.pose, model_tree, scene,
-                                     range_image ? &*range_image : nullptr, viewpoint_local, res,
-                                     options);
-      h.detection.correspondences = fit.size;
-      h.detection.ransac_inliers = fit.inliers;
-      model_hyps[hi] = std::move(h);
-      ok[hi] = 1;
-      return Status::Ok();
-    }));
-    AddDistinct(&model_hyps, ok, model, &hyps);
-    result.time_hypotheses_s += Seconds(hyp_start);
   }
 
   const auto verify_start = Clock::now();

@@ -124,16 +124,9 @@ StatusOr<std::vector<ModelView>> RenderViews(const PointSet& surface, const Eige
 }
 
 PointSet ViewCloud(const PointSet& surface, const ModelView& view) {
-  PointSet out;
-  out.origin = surface.origin;
-  out.positions.resize(3, static_cast<Eigen::Index>(view.visible.size()));
-  if (surface.HasNormals()) out.normals.resize(3, out.positions.cols());
-  for (size_t k = 0; k < view.visible.size(); ++k) {
-    const Eigen::Index i = view.visible[k];
-    out.positions.col(static_cast<Eigen::Index>(k)) = surface.positions.col(i);
-    if (surface.HasNormals()) out.normals.col(static_cast<Eigen::Index>(k)) = surface.normals.col(i);
-  }
-  return out;
+  std::vector<bool> seen(surface.size(), false);
+  for (int i : view.visible) seen[static_cast<size_t>(i)] = true;
+  return surface.Select(seen);  // view.visible is ascending: the same order
 }
 
 }  // namespace percept::recognition3d
