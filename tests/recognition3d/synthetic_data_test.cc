@@ -21,7 +21,32 @@ const std::string kBunny = std::string(PERCEPT_SHARED_DATASETS) + "/3d/bunny/bun
 
 struct Counts {
   size_t objects = 0, found = 0, detections = 0, correct = 0;
+  double Recall() const { return objects ? static_cast<double>(found) / objects : 0.0; }
+  // `if_none` when nothing was detected.
+  double Precision(double if_none) const {
+    return detections ? static_cast<double>(correct) / detections : if_none;
+  }
 };
+
+// The bunny mesh and its dense sampling, from which the scenes are rendered;
+// false (the failure reported) when the mesh cannot be read.
+struct BunnyData {
+  cloud::Mesh mesh;
+  PointSet dense;
+};
+bool LoadBunny(BunnyData* bunny) {
+  auto mesh = cloud::ReadMesh(kBunny);
+  EXPECT_TRUE(mesh.ok()) << mesh.status().ToString();
+  if (!mesh.ok()) return false;
+  bunny->mesh = std::move(mesh).value();
+  bunny->dense = cloud::SampleMesh(bunny->mesh, 300000, 2);
+  return true;
+}
+
+// The tests' model: 60000 points of the mesh.
+StatusOr<Model> BunnyModel(const BunnyData& bunny, const ModelOptions& options) {
+  return BuildModel("bunny", cloud::SampleMesh(bunny.mesh, 60000, 1), options);
+}
 
 Counts RunScenes(const Model& model, const PointSet& dense, int scenes, double occlusion,
                  double noise, const char* what, RecognitionOptions ro = {}) {
@@ -63,15 +88,12 @@ Counts RunScenes(const Model& model, const PointSet& dense, int scenes, double o
 
 TEST(SyntheticScenes, LocalShotRecallAndPrecision) {
   if (!std::filesystem::exists(kBunny)) GTEST_SKIP() << "shared dataset not found: " << kBunny;
-  auto mesh = cloud::ReadMesh(kBunny);
-  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
-  ModelOptions mo;
-  auto model = BuildModel("bunny", cloud::SampleMesh(*mesh, 60000, 1), mo);
+  BunnyData bunny;
+  ASSERT_TRUE(LoadBunny(&bunny));
+  auto model = BunnyModel(bunny, ModelOptions());
   ASSERT_TRUE(model.ok()) << model.status().ToString();
-  const PointSet dense = cloud::SampleMesh(*mesh, 300000, 2);
-  const Counts c = RunScenes(*model, dense, 8, 0.3, 0.005, "shot");
-  const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
-  const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 0.0;
+  const Counts c = RunScenes(*model, bunny.dense, 8, 0.3, 0.005, "shot");
+  const double recall = c.Recall(), precision = c.Precision(0.0);
   std::printf("SHOT: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n", recall, c.found,
               c.objects, precision, c.correct, c.detections);
   EXPECT_GE(recall, 0.9);
@@ -82,16 +104,14 @@ TEST(SyntheticScenes, LocalShotRecallAndPrecision) {
 // consistency, on the same 8 scenes as LocalShotRecallAndPrecision.
 TEST(SyntheticScenes, LocalShotWithHoughGrouping) {
   if (!std::filesystem::exists(kBunny)) GTEST_SKIP() << "shared dataset not found: " << kBunny;
-  auto mesh = cloud::ReadMesh(kBunny);
-  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
-  auto model = BuildModel("bunny", cloud::SampleMesh(*mesh, 60000, 1), ModelOptions());
+  BunnyData bunny;
+  ASSERT_TRUE(LoadBunny(&bunny));
+  auto model = BunnyModel(bunny, ModelOptions());
   ASSERT_TRUE(model.ok()) << model.status().ToString();
-  const PointSet dense = cloud::SampleMesh(*mesh, 300000, 2);
   RecognitionOptions ro;
   ro.grouping = RecognitionOptions::Grouping::kHough;
-  const Counts c = RunScenes(*model, dense, 8, 0.3, 0.005, "shot+hough", ro);
-  const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
-  const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 0.0;
+  const Counts c = RunScenes(*model, bunny.dense, 8, 0.3, 0.005, "shot+hough", ro);
+  const double recall = c.Recall(), precision = c.Precision(0.0);
   std::printf("SHOT + Hough: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n", recall,
               c.found, c.objects, precision, c.correct, c.detections);
   // Measured 2026-12-23: 0.846 (22 / 26) at precision 1.000 (consistency
@@ -105,17 +125,15 @@ TEST(SyntheticScenes, LocalShotWithHoughGrouping) {
 // recall goal is SHOT's, so these assert only that nothing wrong is kept.
 TEST(SyntheticScenes, FpfhAndSpinImagesForComparison) {
   if (!std::filesystem::exists(kBunny)) GTEST_SKIP() << "shared dataset not found: " << kBunny;
-  auto mesh = cloud::ReadMesh(kBunny);
-  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
-  const PointSet dense = cloud::SampleMesh(*mesh, 300000, 2);
+  BunnyData bunny;
+  ASSERT_TRUE(LoadBunny(&bunny));
   for (DescriptorType type : {DescriptorType::kFpfh, DescriptorType::kSpin}) {
     ModelOptions mo;
     mo.descriptor = type;
-    auto model = BuildModel("bunny", cloud::SampleMesh(*mesh, 60000, 1), mo);
+    auto model = BunnyModel(bunny, mo);
     ASSERT_TRUE(model.ok()) << model.status().ToString();
-    const Counts c = RunScenes(*model, dense, 4, 0.3, 0.005, DescriptorTypeName(type));
-    const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
-    const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 1.0;
+    const Counts c = RunScenes(*model, bunny.dense, 4, 0.3, 0.005, DescriptorTypeName(type));
+    const double recall = c.Recall(), precision = c.Precision(1.0);
     std::printf("%s: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n",
                 DescriptorTypeName(type), recall, c.found, c.objects, precision, c.correct,
                 c.detections);
@@ -131,12 +149,10 @@ TEST(SyntheticScenes, FpfhAndSpinImagesForComparison) {
 // cites (Alexandre 2012) and why the local strategy is the default.
 TEST(SyntheticScenes, GlobalVfhAndEsfWithAndWithoutOcclusion) {
   if (!std::filesystem::exists(kBunny)) GTEST_SKIP() << "shared dataset not found: " << kBunny;
-  auto mesh = cloud::ReadMesh(kBunny);
-  ASSERT_TRUE(mesh.ok()) << mesh.status().ToString();
-  ModelOptions mo;
-  auto model = BuildModel("bunny", cloud::SampleMesh(*mesh, 60000, 1), mo);
+  BunnyData bunny;
+  ASSERT_TRUE(LoadBunny(&bunny));
+  auto model = BunnyModel(bunny, ModelOptions());
   ASSERT_TRUE(model.ok()) << model.status().ToString();
-  const PointSet dense = cloud::SampleMesh(*mesh, 300000, 2);
   RecognitionOptions ro;
   ro.strategy = RecognitionOptions::Strategy::kGlobal;
   for (const GlobalDescriptorType type : {GlobalDescriptorType::kVfh, GlobalDescriptorType::kEsf}) {
@@ -144,9 +160,9 @@ TEST(SyntheticScenes, GlobalVfhAndEsfWithAndWithoutOcclusion) {
     EXPECT_EQ(model->views.size(), 42u);
     const char* name = GlobalDescriptorTypeName(type);
     for (const double occlusion : {0.0, 0.3}) {
-      const Counts c = RunScenes(*model, dense, occlusion > 0 ? 4 : 8, occlusion, 0.005, name, ro);
-      const double recall = c.objects ? static_cast<double>(c.found) / c.objects : 0.0;
-      const double precision = c.detections ? static_cast<double>(c.correct) / c.detections : 1.0;
+      const Counts c =
+          RunScenes(*model, bunny.dense, occlusion > 0 ? 4 : 8, occlusion, 0.005, name, ro);
+      const double recall = c.Recall(), precision = c.Precision(1.0);
       std::printf("%s (global), occlusion %.1f: recall %.3f (%zu / %zu), precision %.3f (%zu / %zu)\n",
                   name, occlusion, recall, c.found, c.objects, precision, c.correct, c.detections);
       // Whatever it finds is right, occluded or not (ESF: measured 0.909, one
@@ -156,7 +172,9 @@ TEST(SyntheticScenes, GlobalVfhAndEsfWithAndWithoutOcclusion) {
       // (1 / 13) with 30%; ESF (rotation invariant, so the view it picks
       // says less about the pose): 0.385 (10 / 26) and 0.077 on 8 and 4
       // scenes.
-      if (occlusion == 0 && type == GlobalDescriptorType::kVfh) EXPECT_GE(recall, 0.7);
+      if (occlusion == 0 && type == GlobalDescriptorType::kVfh) {
+        EXPECT_GE(recall, 0.7);
+      }
     }
   }
 }
