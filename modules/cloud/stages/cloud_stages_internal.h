@@ -4,6 +4,7 @@
 
 #include <string>
 
+#include "percept/cloud/io.h"
 #include "percept/cloud/normals.h"
 #include "percept/core/point_set.h"
 #include "percept/pipeline/stage.h"
@@ -32,6 +33,9 @@ PointSet TransformedCloud(const PointSet& points, const Eigen::Matrix4d& t);
 Status EnsureNormals(PointSet* points, int threads);
 // A parameter [x, y, z] as a vector.
 Eigen::Vector3d Vec3(const nlohmann::json& v);
+
+// A `format` parameter (auto, ply, pcd, xyz) as the cloud module's format.
+cloud::CloudFormat CloudFormatParam(const std::string& format);
 // The neighbourhood parameters k, radius and viewpoint (optional) of the
 // running stage, with its thread count, checked.
 StatusOr<cloud::NormalOptions> NormalOptionsFromParams(const pipeline::StageContext& ctx);

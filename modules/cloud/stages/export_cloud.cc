@@ -30,12 +30,8 @@ Status Run(pipeline::StageContext& ctx) {
   const auto& p = ctx.params();
   const std::string file = p["file"];
   PERCEPT_RETURN_IF_ERROR(CheckFileName(file));
-  const std::string format = p["format"];
   cloud::WriteCloudOptions options;
-  options.format = format == "ply"   ? cloud::CloudFormat::kPly
-                   : format == "pcd" ? cloud::CloudFormat::kPcd
-                   : format == "xyz" ? cloud::CloudFormat::kXyz
-                                     : cloud::CloudFormat::kAuto;
+  options.format = CloudFormatParam(p["format"]);
   // An unknown extension under `auto` is refused here, before any work.
   PERCEPT_RETURN_IF_ERROR(cloud::FormatForPath(file, options.format).status());
   options.binary = p["encoding"] == "binary";

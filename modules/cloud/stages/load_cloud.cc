@@ -59,11 +59,7 @@ Status Run(pipeline::StageContext& ctx) {
     cloud::ReadCloudOptions options;
     options.units = units;
     options.drop_non_finite = !p["keep_non_finite"].get<bool>();
-    const std::string format = p["format"];
-    options.format = format == "ply"   ? cloud::CloudFormat::kPly
-                     : format == "pcd" ? cloud::CloudFormat::kPcd
-                     : format == "xyz" ? cloud::CloudFormat::kXyz
-                                       : cloud::CloudFormat::kAuto;
+    options.format = CloudFormatParam(p["format"]);
     cloud::CloudFileInfo info;
     PERCEPT_ASSIGN_OR_RETURN(points, cloud::ReadCloud(path, options, &info));
     m["source"] = "file";

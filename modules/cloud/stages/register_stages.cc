@@ -34,6 +34,13 @@ Eigen::Vector3d Vec3(const nlohmann::json& v) {
   return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
 }
 
+cloud::CloudFormat CloudFormatParam(const std::string& format) {
+  return format == "ply"   ? cloud::CloudFormat::kPly
+         : format == "pcd" ? cloud::CloudFormat::kPcd
+         : format == "xyz" ? cloud::CloudFormat::kXyz
+                           : cloud::CloudFormat::kAuto;
+}
+
 StatusOr<cloud::NormalOptions> NormalOptionsFromParams(const pipeline::StageContext& ctx) {
   const nlohmann::json& p = ctx.params();
   cloud::NormalOptions options;
