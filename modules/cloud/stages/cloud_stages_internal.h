@@ -31,8 +31,7 @@ Status WriteCloudOutput(pipeline::StageContext& ctx, const PointSet& points,
 PointSet TransformedCloud(const PointSet& points, const Eigen::Matrix4d& t);
 // Estimates normals (20 neighbours) when `points` has none.
 Status EnsureNormals(PointSet* points, int threads);
-// A parameter [x, y, z] as a vector.
-Eigen::Vector3d Vec3(const nlohmann::json& v);
+using pipeline::Vec3;  // a parameter [x, y, z] as a vector
 
 // A `format` parameter (auto, ply, pcd, xyz) as the cloud module's format.
 cloud::CloudFormat CloudFormatParam(const std::string& format);

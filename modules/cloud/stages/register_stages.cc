@@ -30,10 +30,6 @@ PointSet TransformedCloud(const PointSet& points, const Eigen::Matrix4d& t) {
   return out;
 }
 
-Eigen::Vector3d Vec3(const nlohmann::json& v) {
-  return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
-}
-
 cloud::CloudFormat CloudFormatParam(const std::string& format) {
   return format == "ply"   ? cloud::CloudFormat::kPly
          : format == "pcd" ? cloud::CloudFormat::kPcd

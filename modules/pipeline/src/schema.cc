@@ -133,4 +133,8 @@ std::string ParamSpec::DefaultText() const {
   return default_value.dump();
 }
 
+Eigen::Vector3d Vec3(const nlohmann::json& v) {
+  return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
+}
+
 }  // namespace percept::pipeline

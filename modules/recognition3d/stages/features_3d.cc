@@ -42,8 +42,7 @@ Status RunKeypoints(pipeline::StageContext& ctx) {
   if (!surface.HasNormals()) {
     cloud::NormalOptions no;
     no.k = static_cast<int>(p["normal_neighbors"]);
-    const json& v = p["viewpoint"];
-    no.viewpoint = Eigen::Vector3d(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+    no.viewpoint = pipeline::Vec3(p["viewpoint"]);
     no.threads = ctx.threads();
     PERCEPT_RETURN_IF_ERROR(cloud::EstimateNormals(&surface, no));
     surface = cloud::RemoveNonFinite(surface);
@@ -153,10 +152,11 @@ pipeline::StageDef Keypoints3dStage() {
           "the surface described: the cloud downsampled to this (metres); 0: diameter / 100"),
       ParamSpec::Int("normal_neighbors", 10).Range(3, 1000).Doc(
           "kNN normals when the cloud has none"),
-      ParamSpec::DoubleList("viewpoint").Items(3, 3).Doc(
-          "normals face this point (the sensor, scene coordinates; default the origin)"),
+      ParamSpec::DoubleList("viewpoint")
+          .Items(3, 3)
+          .Default(json::array({0.0, 0.0, 0.0}))
+          .Doc("normals face this point (the sensor, scene coordinates; default the origin)"),
   };
-  def.params[4].default_value = json::array({0.0, 0.0, 0.0});
   def.inputs = {{"cloud", true, "the cloud (load_cloud / filter)"}};
   def.outputs = {{"keypoints", "keypoints/: surface.ply and keypoints.ply (label = surface index)"}};
   def.run = RunKeypoints;

@@ -76,8 +76,7 @@ Status Run(pipeline::StageContext& ctx) {
   if (p["orientation"] == "outward") {
     ro.viewpoint.reset();
   } else {
-    const json& v = p["viewpoint"];
-    ro.viewpoint = Eigen::Vector3d(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+    ro.viewpoint = pipeline::Vec3(p["viewpoint"]);
   }
   ro.scene_voxel = p["scene_voxel"];
   ro.scene_keypoint_radius = p["scene_keypoint_radius"];
@@ -155,8 +154,10 @@ pipeline::StageDef Recognize3dStage() {
           "scene keypoint cell in metres; 0: the models' keypoint radius"),
       ParamSpec::Enum("orientation", "viewpoint", {"viewpoint", "outward"}).Doc(
           "scene normals face `viewpoint` (one sensor), or point outward (fused scenes)"),
-      ParamSpec::DoubleList("viewpoint").Items(3, 3).Doc(
-          "the sensor position in scene coordinates (default: the origin)"),
+      ParamSpec::DoubleList("viewpoint")
+          .Items(3, 3)
+          .Default(json::array({0.0, 0.0, 0.0}))
+          .Doc("the sensor position in scene coordinates (default: the origin)"),
       ParamSpec::Double("consensus_size", 0).Range(0, 1e3).Doc(
           "geometric consistency tolerance in metres; 0: diameter / 20"),
       ParamSpec::Int("min_cluster_size", 5).Range(3, 1e6).Doc(
@@ -184,7 +185,6 @@ pipeline::StageDef Recognize3dStage() {
           "method local: geometric consistency, or Hough voting in SHOT's local reference frames "
           "(descriptor shot only)"),
   };
-  def.params[10].default_value = json::array({0.0, 0.0, 0.0});
   def.inputs = {{"cloud", true, "the scene (load_cloud / filter)"}};
   def.outputs = {{"detections", "detections.json: models, poses, scores, verification terms"},
                  {"cloud", "scene_detections.ply: the scene with the detected models overlaid"}};

@@ -7,6 +7,7 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Core>
 #include <nlohmann/json.hpp>
 
 namespace percept::pipeline {
@@ -57,6 +58,8 @@ struct ParamSpec {
   static ParamSpec Object(std::string name, std::vector<ParamSpec> fields);
 
   ParamSpec& Doc(std::string d) { doc = std::move(d); return *this; }
+  // A default the typed builder cannot take (a list's, e.g. [0, 0, 0]).
+  ParamSpec& Default(nlohmann::json v) { default_value = std::move(v); return *this; }
   ParamSpec& Required() { required = true; return *this; }
   ParamSpec& Optional() { default_value = nullptr; required = false; return *this; }
   ParamSpec& Min(double v) { min = v; return *this; }
@@ -69,5 +72,8 @@ struct ParamSpec {
   // The default as it would be written in YAML, or "" when none.
   std::string DefaultText() const;
 };
+
+// A validated list parameter of three numbers ([x, y, z]) as a vector.
+Eigen::Vector3d Vec3(const nlohmann::json& v);
 
 }  // namespace percept::pipeline
