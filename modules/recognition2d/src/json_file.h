@@ -27,4 +27,9 @@ inline StatusOr<nlohmann::json> ReadJsonFile(const std::string& path) {
   return ParseJsonText(*text, path);
 }
 
+// Float arrays inside JSON: little-endian IEEE float32, base64 (RFC 4648).
+std::string EncodeFloats(const float* data, size_t n);
+// False when `text` is not base64 or does not hold exactly `n` floats.
+bool DecodeFloats(const std::string& text, size_t n, float* out);
+
 }  // namespace percept::recognition2d::internal

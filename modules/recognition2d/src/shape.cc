@@ -32,6 +32,15 @@ Similarity Similarity::Inverse() const {
 
 double Similarity::scale() const { return std::sqrt(a * a + b * b); }
 
+Similarity Compose(const Similarity& outer, const Similarity& inner) {
+  Similarity c;
+  c.a = outer.a * inner.a - outer.b * inner.b;
+  c.b = outer.b * inner.a + outer.a * inner.b;
+  c.tx = outer.a * inner.tx - outer.b * inner.ty + outer.tx;
+  c.ty = outer.b * inner.tx + outer.a * inner.ty + outer.ty;
+  return c;
+}
+
 Similarity AlignSimilarity(const Shape& from, const Shape& to, const std::vector<int>& rows,
                            const std::vector<double>& weights) {
   const int n = rows.empty() ? static_cast<int>(from.rows()) : static_cast<int>(rows.size());
@@ -68,6 +77,20 @@ Similarity AlignSimilarity(const Shape& from, const Shape& to, const std::vector
   s.tx = mt.x() - (s.a * mf.x() - s.b * mf.y());
   s.ty = mt.y() - (s.b * mf.x() + s.a * mf.y());
   return s;
+}
+
+Shape MirrorIbug68(const Shape& shape, int width) {
+  // Mirror partners: jaw 0-16, brows 17-26, nose 27-35, eyes 36-47, mouth 48-67.
+  static constexpr int kPartner[68] = {
+      16, 15, 14, 13, 12, 11, 10, 9,  8,  7,  6,  5,  4,  3,  2,  1,  0,  26, 25, 24, 23, 22, 21,
+      20, 19, 18, 17, 27, 28, 29, 30, 35, 34, 33, 32, 31, 45, 44, 43, 42, 47, 46, 39, 38, 37, 36,
+      41, 40, 54, 53, 52, 51, 50, 49, 48, 59, 58, 57, 56, 55, 64, 63, 62, 61, 60, 67, 66, 65};
+  Shape out(68, 2);
+  for (int i = 0; i < 68; ++i) {
+    out(kPartner[i], 0) = width - 1 - shape(i, 0);
+    out(kPartner[i], 1) = shape(i, 1);
+  }
+  return out;
 }
 
 StatusOr<Shape> ReadPts(const std::string& path, int expected) {

@@ -27,10 +27,19 @@ struct Similarity {
   double scale() const;
 };
 
+// outer o inner: first `inner`, then `outer`.
+Similarity Compose(const Similarity& outer, const Similarity& inner);
+
 // The similarity taking `from` onto `to` in least squares over the rows in
 // `rows` (all rows when empty), with optional per-row weights.
 Similarity AlignSimilarity(const Shape& from, const Shape& to, const std::vector<int>& rows = {},
                            const std::vector<double>& weights = {});
+
+// The shape of the horizontally mirrored image (`width` pixels wide) in the
+// iBUG 68-point markup: x -> width - 1 - x, and each point swapped with its
+// mirror partner (the subject's right eye becomes the left one, ...).
+// `shape` must have 68 points.
+Shape MirrorIbug68(const Shape& shape, int width);
 
 // Reads a .pts file: `expected` lines "x y" (0-based), or the iBUG format with
 // its "version / n_points / { }" header (1-based, converted). Errors name the
