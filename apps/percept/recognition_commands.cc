@@ -141,7 +141,9 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
   }
   if (!root.IsMap()) return InvalidArgument(path + ":1:1: expected a map of training options");
   const std::vector<std::string> keys = {"method", "tree", "patch", "final_iterations", "salient_points",
-                                         "lambdas", "validation_faces", "face_cascade"};
+                                         "lambdas", "validation_faces", "face_cascade",
+                                         "regression_stages", "regression_cells", "perturbations", "ridges",
+                                         "mirror"};
   for (const auto& kv : root) {
     const std::string key = kv.first.as<std::string>();
     const YAML::Mark m = kv.first.Mark();
@@ -170,6 +172,26 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
         if (o->lambdas.empty()) return InvalidArgument(at + "lambdas: expected at least one value");
       } else if (key == "validation_faces") {
         o->validation_faces = kv.second.as<int>();
+      } else if (key == "regression_stages") {
+        o->regression_stages = kv.second.as<int>();
+        if (o->regression_stages < 0 || o->regression_stages > 10)
+          return InvalidArgument(at + "regression_stages: expected 0 to 10");
+      } else if (key == "perturbations") {
+        o->perturbations = kv.second.as<int>();
+        if (o->perturbations < 1 || o->perturbations > 50)
+          return InvalidArgument(at + "perturbations: expected 1 to 50");
+      } else if (key == "regression_cells") {
+        o->regression_cells = kv.second.as<std::vector<int>>();
+        if (o->regression_cells.empty()) return InvalidArgument(at + "regression_cells: expected at least one value");
+        for (int c : o->regression_cells)
+          if (c < 2 || c > 32) return InvalidArgument(at + "regression_cells: expected 2 to 32 pixels per cell");
+      } else if (key == "mirror") {
+        o->mirror = kv.second.as<bool>();
+      } else if (key == "ridges") {
+        o->ridges = kv.second.as<std::vector<double>>();
+        if (o->ridges.empty()) return InvalidArgument(at + "ridges: expected at least one value");
+        for (double r : o->ridges)
+          if (!(r > 0)) return InvalidArgument(at + "ridges: expected positive values");
       } else if (key == "face_cascade") {
         o->face_cascade = kv.second.as<std::string>();
       } else {
@@ -237,7 +259,8 @@ int RunTrainLandmarks(const TrainLandmarksArgs& args) {
     return 1;
   }
   std::cout << "wrote " << args.out << ": " << recognition2d::LandmarkMethodName(model->method) << ", "
-            << model->levels.size() << " level(s), " << model->shape.basis.cols() << " shape modes, trained on "
+            << model->levels.size() << " level(s), " << model->regression.size() << " regression stage(s), "
+            << model->shape.basis.cols() << " shape modes, trained on "
             << model->trained_faces << " faces (" << (skipped + model->skipped_faces) << " skipped)\n";
   return 0;
 }

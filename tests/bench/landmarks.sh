@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # percept's 68-point facial landmark locator against dlib 19.24, in one go:
 #   train:  `percept train-landmarks` on the 870 HELEN training crops
-#           (faces-helen-train-crops) in its three configurations, method
-#           ccsm (cascade of combined shape models), psm (one MRF level, no
-#           shape model) and asm (independent best matches projected onto the
-#           shape model); wall time of each training (TRAIN_THREADS threads).
+#           (faces-helen-train-crops) in its four configurations, method
+#           sdm (supervised-descent regression stages, the default), ccsm
+#           (cascade of combined shape models), psm (one MRF level, no shape
+#           model) and asm (independent best matches projected onto the shape
+#           model); wall time of each training (TRAIN_THREADS threads).
 #   locate: `percept landmarks` of each model on the 337 AFW test crops
 #           (faces-afw-crops, same 256x256 crop protocol), THREADS threads,
 #           ms/face = wall time of the whole command (model loading and face
@@ -62,7 +63,7 @@ now() { date +%s.%N; }
 echo "== landmarks: $(date -u +%F), $(nproc) cores, train $(ls "$TRAIN"/*.jpg | wc -l) HELEN crops" \
      "(train threads $TRAIN_THREADS), test $NFACES AFW crops (threads $THREADS)"
 : > "$TMP/times.txt"
-for m in ccsm psm asm; do
+for m in sdm ccsm psm asm; do
   printf 'method: %s\n' "$m" > "$TMP/$m.yaml"
   t0=$(now)
   "$PERCEPT" train-landmarks --images "$TRAIN" --out "$TMP/$m.model" --config "$TMP/$m.yaml" \
@@ -83,8 +84,8 @@ print('time method=$m train_s=%.1f run_s=%.2f ms_per_face=%.2f no_detection=%d' 
     "$t0" "$t1" "$t2" "$NFACES" "$TMP/pred_$m/summary.json" | tee -a "$TMP/times.txt"
 done
 "$BENCH" dlib "$TEST" "$TMP/pred_dlib" --model "$DLIB_MODEL" | tee -a "$TMP/times.txt"
-"$BENCH" eval "$TEST" "$TMP/pred_ccsm" "$TMP/pred_psm" "$TMP/pred_asm" "$TMP/pred_dlib" \
-  --names percept-ccsm,percept-psm,percept-asm,dlib --ced "$CED" | tee "$TMP/eval.txt"
+"$BENCH" eval "$TEST" "$TMP/pred_sdm" "$TMP/pred_ccsm" "$TMP/pred_psm" "$TMP/pred_asm" "$TMP/pred_dlib" \
+  --names percept-sdm,percept-ccsm,percept-psm,percept-asm,dlib --ced "$CED" | tee "$TMP/eval.txt"
 
 python3 - "$TMP/times.txt" "$TMP/eval.txt" "$(date -u +%F)" "$(nproc)" \
   "$(lscpu 2>/dev/null | sed -n 's/^Model name: *//p' | head -1)" "$THREADS" "$CED" <<'PY'
@@ -102,7 +103,8 @@ for line in open(evals):
     if line.startswith("result "):
         r = dict(kv.split("=", 1) for kv in line.split()[1:]); e[r["name"]] = r
 dl = e["dlib"]
-rows = [("percept ccsm", "percept-ccsm", t["ccsm"]), ("percept psm", "percept-psm", t["psm"]),
+rows = [("percept sdm", "percept-sdm", t["sdm"]), ("percept ccsm", "percept-ccsm", t["ccsm"]),
+        ("percept psm", "percept-psm", t["psm"]),
         ("percept asm", "percept-asm", t["asm"])]
 print()
 print("---- for docs/benchmarks.md ----")
@@ -115,8 +117,8 @@ print("Machine: %s, %s cores. Trained on the 870 HELEN training crops, tested on
       "detection included); dlib: frontal face detector + shape_predictor_68_face_landmarks.dat, one "
       "thread, detection + prediction per face (%s of %s faces without a dlib detection got the crop box). "
       "Faces without a detection (percept's Haar cascade: started from a face assumed at the image centre): "
-      "ccsm %s, psm %s, asm %s."
-      % (cpu or "?", cores, dl["count"], threads, d["no_detection"], d["faces"],
+      "sdm %s, ccsm %s, psm %s, asm %s."
+      % (cpu or "?", cores, dl["count"], threads, d["no_detection"], d["faces"], t["sdm"]["no_detection"],
          t["ccsm"]["no_detection"], t["psm"]["no_detection"], t["asm"]["no_detection"]))
 print()
 print("| method | median m_e | mean m_e | failures (> 0.1) | ms/face | training s | median / dlib | failures / dlib | ms / dlib |")

@@ -69,7 +69,7 @@ TEST(LandmarksCli, TrainsThenWritesOnePtsFilePerImage) {
   const std::string config = dir + "/train.yaml";
   {
     std::ofstream f(config);
-    f << "method: ccsm\nlambdas: [20, 80]\nvalidation_faces: 30\n";
+    f << "ridges: [1, 10]\nvalidation_faces: 30\n";  // the default method, sdm
   }
   const std::string model = dir + "/model.json";
   auto r = RunPercept({"train-landmarks", "--images", train, "--out", model, "--config", config, "--threads", "2"});
@@ -119,7 +119,7 @@ TEST(LandmarksCli, ConfigErrorsNameFileLineAndColumn) {
   }
   r = RunPercept({"train-landmarks", "--images", dir, "--out", dir + "/m.json", "--config", config});
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_NE(r.err.find("expected ccsm, psm or asm"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("expected ccsm, psm, asm or sdm"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir + "/m.json"));
   // A missing model for `landmarks`.
   r = RunPercept({"landmarks", "--model", dir + "/none.json", "--images", dir, "--out", dir + "/o"});

@@ -1,8 +1,9 @@
 // Deformable landmark models trained on the HELEN crops (870 faces) and
 // tested on the AFW crops (337 faces): m_e = mean point error / inter-ocular
-// distance (outer eye corners 36, 45). Three configurations: c-CSM (the
-// cascade), PSM (MRF only) and an ASM-like baseline (independent search +
-// PCA). ../shared/datasets/2d (skipped when absent).
+// distance (outer eye corners 36, 45). Four configurations: c-CSM (the
+// cascade), PSM (MRF only), an ASM-like baseline (independent search + PCA),
+// and supervised descent (SDM: regression stages from the face box).
+// ../shared/datasets/2d (skipped when absent).
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -70,9 +71,10 @@ Errors Evaluate(const LandmarkModel& model, const std::vector<TrainingFace>& tes
 }
 
 // Measured 2026-12-13 (median m_e on the 337 AFW crops, trained on the 870
-// HELEN crops): c-CSM 0.090, PSM 0.110, ASM-like 0.119. The
-// margins below leave ~10% for thread scheduling and library versions.
-TEST(Landmarks, CascadeBeatsMrfOnlyAndAsmOnAfwCrops) {
+// HELEN crops): c-CSM 0.090, PSM 0.110, ASM-like 0.119; 2026-12-23: SDM
+// 0.0445 with 7.7% of faces above 0.1. The margins below leave ~10% for
+// thread scheduling and library versions.
+TEST(Landmarks, RegressionBeatsCascadeWhichBeatsMrfOnlyAndAsmOnAfwCrops) {
   const std::string train_dir = kData + "/faces-helen-train-crops";
   const std::string test_dir = kData + "/faces-afw-crops";
   if (!fs::exists(train_dir) || !fs::exists(test_dir))
@@ -83,7 +85,8 @@ TEST(Landmarks, CascadeBeatsMrfOnlyAndAsmOnAfwCrops) {
   ASSERT_EQ(train.size(), 870u);
   ASSERT_EQ(test.size(), 337u);
   std::map<LandmarkMethod, Errors> results;
-  for (LandmarkMethod method : {LandmarkMethod::kCascade, LandmarkMethod::kPsm, LandmarkMethod::kAsm}) {
+  for (LandmarkMethod method :
+       {LandmarkMethod::kRegression, LandmarkMethod::kCascade, LandmarkMethod::kPsm, LandmarkMethod::kAsm}) {
     LandmarkTrainOptions opt;
     opt.method = method;
     opt.threads = 2;
@@ -100,8 +103,12 @@ TEST(Landmarks, CascadeBeatsMrfOnlyAndAsmOnAfwCrops) {
     std::fflush(stdout);
     results[method] = e;
   }
+  const Errors& sdm = results[LandmarkMethod::kRegression];
+  EXPECT_LT(sdm.Median(), 0.049);  // the goal is 0.04: not reached yet
+  EXPECT_LT(sdm.Failures(0.1), 0.10);
+  EXPECT_LT(sdm.Median(), results[LandmarkMethod::kCascade].Median());
   const Errors& ccsm = results[LandmarkMethod::kCascade];
-  EXPECT_LT(ccsm.Median(), 0.10);  // the goal is 0.04: not reached yet
+  EXPECT_LT(ccsm.Median(), 0.10);
   EXPECT_LT(ccsm.Failures(0.1), 0.50);  // measured 43%
   // The seed paper's finding: the cascade with the shape model beats the MRF alone.
   EXPECT_LT(ccsm.Median(), results[LandmarkMethod::kPsm].Median());

@@ -179,6 +179,52 @@ TEST(LandmarkModelFile, RoundTripsAndRejectsCorruptFiles) {
   EXPECT_NE(r.status().message().find("levels[0].templates[2]"), std::string::npos) << r.status().message();
 }
 
+TEST(LandmarkModelFile, RoundTripsRegressionStagesScoringAndStarts) {
+  std::mt19937 rng(4);
+  LandmarkModel m;
+  m.method = LandmarkMethod::kRegression;
+  m.shape.mean = RandomShape(5, &rng);
+  m.shape.basis = Eigen::MatrixXd::Identity(10, 2);
+  m.shape.variances = Eigen::Vector2d(4, 1);
+  RegressionStage st;
+  st.cells = 2;
+  st.cell = 7;
+  st.bins = 4;
+  st.ridge = 3;
+  st.weights = Eigen::MatrixXf::Random(5 * 2 * 2 * 4, 10);
+  st.feature_mean = Eigen::RowVectorXf::Random(5 * 2 * 2 * 4);
+  st.bias = Eigen::RowVectorXf::Random(10);
+  m.regression = {st, st};
+  m.scoring.points = {0, 1, 2, 3, 4};
+  m.scoring.patch = 3;
+  m.scoring.use_mrf = false;
+  m.scoring.radius.assign(5, 1);
+  m.scoring.candidates.assign(5, 1);
+  m.scoring.templates.assign(5, std::vector<float>(18, -0.5f));
+  m.starts = {RandomShape(5, &rng), RandomShape(5, &rng)};
+  const std::string path = ::testing::TempDir() + "/lm_sdm.json";
+  ASSERT_TRUE(WriteLandmarkModel(m, path).ok());
+  StatusOr<LandmarkModel> r = ReadLandmarkModel(path);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->method, LandmarkMethod::kRegression);
+  EXPECT_TRUE(r->levels.empty());
+  ASSERT_EQ(r->regression.size(), 2u);
+  EXPECT_EQ(r->regression[1].weights, st.weights);  // float32 kept bit for bit
+  EXPECT_EQ(r->regression[1].feature_mean, st.feature_mean);
+  EXPECT_EQ(r->regression[1].bias, st.bias);
+  EXPECT_EQ(r->regression[1].cell, 7);
+  EXPECT_EQ(r->scoring.templates, m.scoring.templates);
+  ASSERT_EQ(r->starts.size(), 2u);
+  EXPECT_LT((r->starts[1] - m.starts[1]).norm(), 1e-12);
+  // A matrix of the wrong size is refused, naming the stage.
+  LandmarkModel broken = m;
+  broken.regression[1].weights = Eigen::MatrixXf::Zero(5 * 2 * 2 * 4, 9);
+  ASSERT_TRUE(WriteLandmarkModel(broken, path).ok());
+  r = ReadLandmarkModel(path);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("regression[1]"), std::string::npos) << r.status().message();
+}
+
 TEST(NormalisedMeanError, IsTheMeanErrorOverTheOuterEyeCornerDistance) {
   Shape truth = Shape::Zero(68, 2);
   truth.row(36) << 0, 0;

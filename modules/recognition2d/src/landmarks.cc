@@ -16,6 +16,7 @@
 
 #include "ncc_search.h"
 #include "opencv_image.h"
+#include "regression.h"
 #include "percept/core/parallel.h"
 
 namespace percept::recognition2d {
@@ -25,6 +26,7 @@ const char* LandmarkMethodName(LandmarkMethod m) {
     case LandmarkMethod::kCascade: return "ccsm";
     case LandmarkMethod::kPsm: return "psm";
     case LandmarkMethod::kAsm: return "asm";
+    case LandmarkMethod::kRegression: return "sdm";
   }
   return "?";
 }
@@ -33,7 +35,8 @@ StatusOr<LandmarkMethod> ParseLandmarkMethod(const std::string& name) {
   if (name == "ccsm") return LandmarkMethod::kCascade;
   if (name == "psm") return LandmarkMethod::kPsm;
   if (name == "asm") return LandmarkMethod::kAsm;
-  return InvalidArgument("unknown landmark method '" + name + "', expected ccsm, psm or asm");
+  if (name == "sdm") return LandmarkMethod::kRegression;
+  return InvalidArgument("unknown landmark method '" + name + "', expected ccsm, psm, asm or sdm");
 }
 
 double NormalisedMeanError(const Shape& predicted, const Shape& truth) {
@@ -201,7 +204,46 @@ Shape ShapeFromBox(const LandmarkModel& model, const Box& box) {
   return out;
 }
 
-// Runs every level from an initial shape.
+// `shape` (canonical) scaled and moved so that its bounding box's longer
+// side and centre are the box's.
+Shape PlaceInBox(const Shape& shape, const Box& box) {
+  const Eigen::RowVector2d lo = shape.colwise().minCoeff(), hi = shape.colwise().maxCoeff();
+  const double size = std::max(hi.x() - lo.x(), hi.y() - lo.y());
+  Shape out = (shape.rowwise() - 0.5 * (lo + hi)) * (std::max(box.width(), box.height()) / size);
+  out.rowwise() += Eigen::RowVector2d(0.5 * (box.x1 + box.x2), 0.5 * (box.y1 + box.y2));
+  return out;
+}
+
+// The square box of a shape's bounding box (its longer side), as the crop
+// protocol of the 300-W style benchmarks assumes a face.
+Box SquareBox(const Shape& shape) {
+  const Eigen::RowVector2d lo = shape.colwise().minCoeff(), hi = shape.colwise().maxCoeff();
+  const double half = 0.5 * std::max(hi.x() - lo.x(), hi.y() - lo.y());
+  const Eigen::RowVector2d c = 0.5 * (lo + hi);
+  return {c.x() - half, c.y() - half, c.x() + half, c.y() + half};
+}
+
+// Mean normalised correlation of the scoring templates at the points (each
+// within one canvas pixel).
+double Score(const LandmarkModel& model, const cv::Mat& grey, const Shape& shape) {
+  const LandmarkLevel& level = model.scoring;
+  const Similarity pose = LevelPose(AlignSimilarity(model.shape.mean, shape), level.scale);
+  const Similarity inv = pose.Inverse();
+  const Canvas canvas = MakeCanvas(grey, pose, LevelCanvas(model, level), model.smoothing);
+  double sum = 0;
+  for (size_t i = 0; i < level.points.size(); ++i) {
+    const Eigen::Vector2d x = inv.Apply(Eigen::Vector2d(shape.row(level.points[i]).transpose()));
+    sum += Search(canvas, level.templates[i], level.patch, static_cast<int>(std::lround(x.x())),
+                  static_cast<int>(std::lround(x.y())), 1, 1)
+               .front()
+               .ncc;
+  }
+  return level.points.empty() ? 0.0 : sum / static_cast<double>(level.points.size());
+}
+
+// Runs every level, then every regression stage, from an initial shape. The
+// confidence is the scoring templates' when the model has them, else the
+// last level's.
 Shape RunCascade(const LandmarkModel& model, const cv::Mat& grey, Shape shape, double* confidence,
                  size_t levels = std::numeric_limits<size_t>::max()) {
   double conf = 0;
@@ -209,7 +251,8 @@ Shape RunCascade(const LandmarkModel& model, const cv::Mat& grey, Shape shape, d
     const LandmarkLevel& level = model.levels[l];
     for (int it = 0; it < level.iterations; ++it) shape = SearchLevel(model, level, grey, shape, it, &conf);
   }
-  if (confidence) *confidence = conf;
+  for (const RegressionStage& stage : model.regression) shape = internal::ApplyRegressionStage(model, stage, grey, shape);
+  if (confidence) *confidence = model.scoring.templates.empty() ? conf : Score(model, grey, shape);
   return shape;
 }
 
@@ -347,12 +390,7 @@ StatusOr<std::vector<std::vector<float>>> LearnTemplates(const LandmarkModel& mo
       j.b = sa;
       j.tx = c.x() - (ca * c.x() - sa * c.y());
       j.ty = c.y() - (sa * c.x() + ca * c.y());
-      Similarity composed;  // pose o j
-      composed.a = pose.a * j.a - pose.b * j.b;
-      composed.b = pose.b * j.a + pose.a * j.b;
-      composed.tx = pose.a * j.tx - pose.b * j.ty + pose.tx;
-      composed.ty = pose.b * j.tx + pose.a * j.ty + pose.ty;
-      pose = composed;
+      pose = Compose(pose, j);
     }
     pose = LevelPose(pose, level.scale);
     const Canvas c = MakeCanvas(f.grey, pose, LevelCanvas(model, level), model.smoothing);
@@ -419,18 +457,149 @@ StatusOr<std::vector<std::vector<float>>> LearnTemplates(const LandmarkModel& mo
   return out;
 }
 
+// Start shapes for faces the detector misses (mostly turned heads): the mean
+// aligned training shape (mirrored ones too with `mirror`) in each band of
+// head turn, measured as the nose tip's offset from the outer eye corners'
+// midpoint along the line of the eyes, over their distance. Bands with fewer
+// than 10 faces are left out.
+std::vector<Shape> HeadTurnStarts(const LandmarkModel& model, const std::vector<LoadedFace>& train, bool mirror) {
+  if (model.shape.size() != 68) return {model.shape.mean};
+  const double edges[] = {-std::numeric_limits<double>::infinity(), -0.3, -0.12, 0.12, 0.3,
+                          std::numeric_limits<double>::infinity()};
+  std::vector<Shape> sum(5, Shape::Zero(68, 2));
+  std::vector<int> count(5, 0);
+  auto add = [&](const Shape& truth) {
+    const Shape a = AlignSimilarity(truth, model.shape.mean).Apply(truth);
+    const Eigen::RowVector2d eyes = a.row(45) - a.row(36);
+    const double turn = (a.row(30) - 0.5 * (a.row(36) + a.row(45))).dot(eyes) / std::max(1e-9, eyes.squaredNorm());
+    for (int b = 0; b < 5; ++b) {
+      if (turn >= edges[b] && turn < edges[b + 1]) {
+        sum[static_cast<size_t>(b)] += a;
+        ++count[static_cast<size_t>(b)];
+      }
+    }
+  };
+  for (const LoadedFace& f : train) {
+    add(f.truth);
+    if (mirror) add(MirrorIbug68(f.truth, f.grey.cols));
+  }
+  std::vector<Shape> starts;
+  for (int b = 0; b < 5; ++b)
+    if (count[static_cast<size_t>(b)] >= 10) starts.push_back(sum[static_cast<size_t>(b)] / count[static_cast<size_t>(b)]);
+  spdlog::info("train-landmarks: {} head-turn starts (faces per band: {} {} {} {} {})", starts.size(), count[0],
+               count[1], count[2], count[3], count[4]);
+  if (starts.empty()) starts.push_back(model.shape.mean);
+  return starts;
+}
+
+// The regression stages, from every face's current estimate and from
+// (perturbations - 1) more starts per face: the face's true pose composed
+// with the start error of another face (the start's similarity relative to
+// the true one), so the starts spread as the detector's do. With `mirror`
+// (68 points), every face also enters mirrored, with its mirrored start.
+// Cells shrink from stage to stage, coarse to fine.
+Status TrainRegression(LandmarkModel* model, const std::vector<LoadedFace>& train,
+                       const std::vector<Shape>& current, int stages, const LandmarkTrainOptions& options,
+                       int threads) {
+  struct Face {
+    const cv::Mat* grey;
+    const Shape* truth;
+    Shape current;
+    int id;
+    bool detected;
+  };
+  const bool mirror = options.mirror && model->shape.size() == 68;
+  std::vector<cv::Mat> mirrored_grey(mirror ? train.size() : 0);
+  std::vector<Shape> mirrored_truth(mirrored_grey.size());
+  std::vector<Face> faces;
+  for (size_t t = 0; t < train.size(); ++t)
+    faces.push_back({&train[t].grey, &train[t].truth, current[t], int(t), train[t].detected});
+  for (size_t t = 0; t < mirrored_grey.size(); ++t) {
+    cv::flip(train[t].grey, mirrored_grey[t], 1);
+    mirrored_truth[t] = MirrorIbug68(train[t].truth, train[t].grey.cols);
+    faces.push_back({&mirrored_grey[t], &mirrored_truth[t], MirrorIbug68(current[t], train[t].grey.cols), int(t),
+                     train[t].detected});
+  }
+  std::vector<Similarity> truth_pose, start_error;
+  for (const Face& f : faces) {
+    truth_pose.push_back(AlignSimilarity(model->shape.mean, *f.truth));
+    start_error.push_back(Compose(truth_pose.back().Inverse(), AlignSimilarity(model->shape.mean, f.current)));
+  }
+  std::mt19937 rng(12345u);
+  std::uniform_int_distribution<size_t> other(0, faces.size() - 1);
+  std::vector<internal::RegressionSample> samples;
+  for (size_t t = 0; t < faces.size(); ++t) {
+    const Similarity to_canonical = AlignSimilarity(model->shape.mean, faces[t].current).Inverse();
+    for (int j = 0; j < std::max(1, options.perturbations); ++j) {
+      internal::RegressionSample s;
+      s.grey = faces[t].grey;
+      s.truth = faces[t].truth;
+      s.face = faces[t].id;
+      s.current = j == 0 ? faces[t].current
+                         : Compose(truth_pose[t], start_error[other(rng)]).Apply(to_canonical.Apply(faces[t].current));
+      samples.push_back(std::move(s));
+    }
+    // A face the detector missed is searched from every head-turn start
+    // placed in its square box: train on those starts too.
+    if (!faces[t].detected) {
+      for (const Shape& start : model->starts)
+        samples.push_back({faces[t].grey, faces[t].truth, faces[t].id, PlaceInBox(start, SquareBox(*faces[t].truth))});
+    }
+  }
+  const int first_validation = static_cast<int>(train.size()) -
+                               std::min<int>(options.validation_faces, static_cast<int>(train.size()) / 4);
+  const std::vector<int>& cells = options.regression_cells;
+  for (int k = 0; k < stages; ++k) {
+    RegressionStage stage;
+    stage.cells = 3;
+    stage.cell = cells.empty() ? 10 : cells[std::min(static_cast<size_t>(k), cells.size() - 1)];
+    PERCEPT_RETURN_IF_ERROR(
+        internal::TrainRegressionStage(*model, &stage, &samples, options.ridges, first_validation, threads));
+    model->regression.push_back(std::move(stage));
+    std::vector<double> me;
+    for (const internal::RegressionSample& s : samples) me.push_back(NormalisedMeanError(s.current, *s.truth));
+    spdlog::info("train-landmarks: regression stage {}: training median error {:.4f} over {} starts", k,
+                 Median(me), samples.size());
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 StatusOr<std::vector<Box>> DetectFaces(const Image& image, const std::string& cascade_path) {
   return DetectFacesGrey(Grey8(image), cascade_path.empty() ? DefaultFaceCascade() : cascade_path);
 }
 
+namespace {
+
+// The search in one face box: from the box by the model's rule, or, for an
+// assumed box, from every head-turn start placed in it (the most confident
+// result).
+Shape SearchBox(const LandmarkModel& model, const cv::Mat& grey, const Box& face, bool assumed,
+                double* confidence) {
+  if (!assumed) return RunCascade(model, grey, ShapeFromBox(model, face), confidence);
+  if (model.starts.empty()) return RunCascade(model, grey, PlaceInBox(model.shape.mean, face), confidence);
+  Shape best;
+  double best_conf = -std::numeric_limits<double>::infinity();
+  for (const Shape& start : model.starts) {
+    double conf = 0;
+    Shape shape = RunCascade(model, grey, PlaceInBox(start, face), &conf);
+    if (conf > best_conf) {
+      best_conf = conf;
+      best = std::move(shape);
+    }
+  }
+  *confidence = best_conf;
+  return best;
+}
+
+}  // namespace
+
 LandmarkResult LocateLandmarksInBox(const LandmarkModel& model, const Image& image, const Box& face) {
   LandmarkResult r;
   r.face = face;
   r.face_found = true;
-  const cv::Mat grey = Grey8(image);
-  r.shape = RunCascade(model, grey, ShapeFromBox(model, face), &r.confidence);
+  r.shape = SearchBox(model, Grey8(image), face, false, &r.confidence);
   return r;
 }
 
@@ -443,9 +612,9 @@ StatusOr<LandmarkResult> LocateLandmarks(const LandmarkModel& model, const Image
   StatusOr<std::vector<Box>> faces = DetectFacesGrey(grey, cascade);
   if (!faces.ok()) return faces.status();
   LandmarkResult r;
-  if (!faces->empty()) {
+  r.face_found = !faces->empty();
+  if (r.face_found) {
     r.face = faces->front();
-    r.face_found = true;
   } else {
     // No face found: assume the landmarks' bounding box is centred in the
     // image and spans 1/1.4 of its shorter side (the crop protocol of the
@@ -453,16 +622,8 @@ StatusOr<LandmarkResult> LocateLandmarks(const LandmarkModel& model, const Image
     const double side = std::min(image.width, image.height) / 1.4;
     const double cx = 0.5 * image.width, cy = 0.5 * image.height;
     r.face = {cx - 0.5 * side, cy - 0.5 * side, cx + 0.5 * side, cy + 0.5 * side};
-    r.face_found = false;
-    const Shape& mean = model.shape.mean;
-    const Eigen::RowVector2d lo = mean.colwise().minCoeff(), hi = mean.colwise().maxCoeff();
-    const double size = std::max(hi.x() - lo.x(), hi.y() - lo.y());
-    Shape start = (mean.rowwise() - 0.5 * (lo + hi)) * (side / size);
-    start.rowwise() += Eigen::RowVector2d(cx, cy);
-    r.shape = RunCascade(model, grey, start, &r.confidence);
-    return r;
   }
-  r.shape = RunCascade(model, grey, ShapeFromBox(model, r.face), &r.confidence);
+  r.shape = SearchBox(model, grey, r.face, !r.face_found, &r.confidence);
   return r;
 }
 
@@ -579,7 +740,7 @@ StatusOr<LandmarkModel> TrainLandmarks(const std::vector<TrainingFace>& faces,
     full.points = all;
     full.iterations = options.final_iterations;
     model.levels.push_back(full);
-  } else {
+  } else if (options.method != LandmarkMethod::kRegression) {
     LandmarkLevel one;
     one.points = all;
     one.iterations = options.final_iterations;
@@ -703,6 +864,20 @@ StatusOr<LandmarkModel> TrainLandmarks(const std::vector<TrainingFace>& faces,
     for (size_t t = 0; t < train.size(); ++t) me.push_back(NormalisedMeanError(current[t], train[t].truth));
     spdlog::info("train-landmarks: level {} ({} points): lambda {}, median radius {}, training median error {:.4f}",
                  l, n, level.lambda, level.radius[n / 2], Median(me));
+  }
+  const int stages = options.regression_stages >= 0 ? options.regression_stages
+                                                    : (options.method == LandmarkMethod::kRegression ? 4 : 0);
+  if (stages > 0) {
+    model.starts = HeadTurnStarts(model, train, options.mirror);
+    model.scoring.points = all;
+    model.scoring.patch = options.patch | 1;
+    model.scoring.use_mrf = false;
+    model.scoring.use_shape = false;
+    model.scoring.iterations = 0;
+    model.scoring.radius.assign(all.size(), 1);
+    model.scoring.candidates.assign(all.size(), 1);
+    PERCEPT_ASSIGN_OR_RETURN(model.scoring.templates, LearnTemplates(model, model.scoring, train, threads));
+    PERCEPT_RETURN_IF_ERROR(TrainRegression(&model, train, current, stages, options, threads));
   }
   return model;
 }

@@ -30,10 +30,20 @@ Status DrawLandmarks(const std::string& image_path, const std::string& out_path,
     return cv::Point(static_cast<int>(std::lround(r.shape(i, 0))), static_cast<int>(std::lround(r.shape(i, 1))));
   };
   const int thick = std::max(1, static_cast<int>(std::lround(std::max(im.cols, im.rows) / 500.0)));
-  const r2d::LandmarkLevel& last = model.levels.back();
-  for (const auto& e : last.edges) {
-    cv::line(im, pt(last.points[static_cast<size_t>(e[0])]), pt(last.points[static_cast<size_t>(e[1])]),
-             cv::Scalar(0, 220, 255), thick);
+  const cv::Scalar yellow(0, 220, 255);
+  if (r.shape.rows() == 68) {
+    // The iBUG contours: jaw, brows, nose ridge and base, eyes and lips (closed).
+    static constexpr int kParts[][3] = {{0, 16, 0},  {17, 21, 0}, {22, 26, 0}, {27, 30, 0}, {31, 35, 0},
+                                        {36, 41, 1}, {42, 47, 1}, {48, 59, 1}, {60, 67, 1}};
+    for (const auto& part : kParts) {
+      for (int i = part[0]; i < part[1]; ++i) cv::line(im, pt(i), pt(i + 1), yellow, thick);
+      if (part[2]) cv::line(im, pt(part[1]), pt(part[0]), yellow, thick);
+    }
+  } else if (!model.levels.empty()) {
+    const r2d::LandmarkLevel& last = model.levels.back();
+    for (const auto& e : last.edges)
+      cv::line(im, pt(last.points[static_cast<size_t>(e[0])]), pt(last.points[static_cast<size_t>(e[1])]), yellow,
+               thick);
   }
   for (Eigen::Index i = 0; i < r.shape.rows(); ++i) cv::circle(im, pt(i), 2 * thick, cv::Scalar(0, 200, 0), cv::FILLED);
   const cv::Scalar box_colour = r.face_found ? cv::Scalar(255, 120, 0) : cv::Scalar(0, 0, 255);

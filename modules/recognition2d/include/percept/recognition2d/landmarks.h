@@ -15,6 +15,10 @@
 // from a face detector (OpenCV's Haar cascade, from Debian's opencv-data).
 // With `method` psm the cascade is one MRF level without the shape model;
 // with asm, independent best matches projected onto the shape model.
+// Regression stages (supervised descent, Xiong & De la Torre 2013) can follow
+// the levels: each maps histograms of gradient orientation around the current
+// points linearly to the update of every point. Method sdm is those stages
+// alone, from the face box.
 #pragma once
 
 #include <array>
@@ -30,7 +34,7 @@
 
 namespace percept::recognition2d {
 
-enum class LandmarkMethod { kCascade, kPsm, kAsm };
+enum class LandmarkMethod { kCascade, kPsm, kAsm, kRegression };
 const char* LandmarkMethodName(LandmarkMethod m);
 StatusOr<LandmarkMethod> ParseLandmarkMethod(const std::string& name);
 
@@ -53,6 +57,23 @@ struct LandmarkLevel {
   std::vector<Eigen::Matrix2d> offset_inv_cov;   // per edge
 };
 
+// One supervised-descent stage. Per point, a histogram of gradient
+// orientation around its current estimate in the canonical frame: cells x
+// cells spatial cells of `cell` canonical pixels, `bins` signed orientations,
+// trilinear votes under a Gaussian window, normalised as SIFT (L2, clipped at
+// 0.2, L2). The update of every point's canonical position is linear in the
+// concatenated histograms: d = (phi - feature_mean) W + bias.
+struct RegressionStage {
+  int cells = 3;
+  int cell = 10;
+  int bins = 8;
+  double ridge = 0;               // the ridge chosen on held-out training faces
+  Eigen::MatrixXf weights;        // features x 2n; columns (x0, y0, x1, y1, ...)
+  Eigen::RowVectorXf feature_mean;
+  Eigen::RowVectorXf bias;        // 2n
+  int features() const { return static_cast<int>(weights.rows()); }
+};
+
 struct LandmarkModel {
   LandmarkMethod method = LandmarkMethod::kCascade;
   ShapeModel shape;
@@ -63,6 +84,14 @@ struct LandmarkModel {
   double box_scale = 1.0;
   Eigen::Vector2d box_offset = Eigen::Vector2d::Zero();
   std::vector<LandmarkLevel> levels;
+  std::vector<RegressionStage> regression;  // after the levels
+  // With regression stages: the templates of every point (a level kept for
+  // its templates), whose mean normalised correlation at the result is the
+  // confidence; and start shapes of several head turns (canonical frame).
+  // A face that is assumed, not detected, is searched from each start placed
+  // by its bounding box, and the most confident result wins.
+  LandmarkLevel scoring;
+  std::vector<Shape> starts;
   // Training facts reported with the model.
   int trained_faces = 0;
   int skipped_faces = 0;
@@ -74,7 +103,7 @@ struct TrainingFace {
 };
 
 struct LandmarkTrainOptions {
-  LandmarkMethod method = LandmarkMethod::kCascade;
+  LandmarkMethod method = LandmarkMethod::kRegression;
   std::vector<int> salient_points = {36, 39, 42, 45, 30, 48, 54};  // first cascade level
   std::string tree = "mst";     // mst, star, chain
   int patch = 15;
@@ -83,6 +112,16 @@ struct LandmarkTrainOptions {
   int validation_faces = 120;
   std::string face_cascade;     // Haar XML; "" = opencv-data's frontalface_alt2
   int threads = 0;
+  // Regression stages after the levels: -1 = 4 for method sdm, none otherwise.
+  int regression_stages = -1;
+  // Cell side per stage in canonical pixels (3 x 3 cells per point); the
+  // last repeats for further stages.
+  std::vector<int> regression_cells = {16, 12, 10, 8};
+  // Training starts per face for the regression: the detector's box, and
+  // (perturbations - 1) more drawn from the other faces' start errors.
+  int perturbations = 5;
+  bool mirror = true;  // 68-point faces also train mirrored
+  std::vector<double> ridges = {0.3, 1, 3, 10};  // shares of the mean feature energy, chosen on held-out faces
 };
 
 // Learns every level. Faces whose image cannot be read, or with points

@@ -1,0 +1,258 @@
+#include "regression.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Cholesky>
+#include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
+
+#include "percept/core/parallel.h"
+
+namespace percept::recognition2d::internal {
+
+OrientationCanvas MakeOrientationCanvas(const cv::Mat& grey, const Similarity& pose, int size,
+                                        double sigma, int bins) {
+  const cv::Matx23d m(pose.a, -pose.b, pose.tx, pose.b, pose.a, pose.ty);
+  cv::Mat warped;
+  cv::warpAffine(grey, warped, m, cv::Size(size, size), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                 cv::BORDER_REPLICATE);
+  cv::Mat f;
+  warped.convertTo(f, CV_32F);
+  if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), sigma);
+  cv::Mat gx, gy;
+  cv::Sobel(f, gx, CV_32F, 1, 0, 1);
+  cv::Sobel(f, gy, CV_32F, 0, 1, 1);
+  OrientationCanvas c;
+  cv::cartToPolar(gx, gy, c.magnitude, c.orientation);  // radians in [0, 2 pi)
+  c.orientation *= bins / (2 * M_PI);
+  return c;
+}
+
+int PointFeatureSize(const RegressionStage& stage) { return stage.cells * stage.cells * stage.bins; }
+
+namespace {
+
+// One point's histogram: trilinear votes (two spatial axes and orientation)
+// of the gradient magnitudes under a Gaussian window of half the patch side.
+void PointFeatures(const OrientationCanvas& c, const RegressionStage& s, double u, double v, float* out) {
+  const int dim = PointFeatureSize(s);
+  std::fill(out, out + dim, 0.0f);
+  const double half = 0.5 * s.cells * s.cell;
+  const int x0 = std::max(0, static_cast<int>(std::floor(u - half))),
+            x1 = std::min(c.magnitude.cols - 1, static_cast<int>(std::ceil(u + half)));
+  const int y0 = std::max(0, static_cast<int>(std::floor(v - half))),
+            y1 = std::min(c.magnitude.rows - 1, static_cast<int>(std::ceil(v + half)));
+  const double inv2s2 = 1.0 / (2.0 * half * half);
+  const double inv_cell = 1.0 / s.cell;
+  for (int y = y0; y <= y1; ++y) {
+    const float* mag = c.magnitude.ptr<float>(y);
+    const float* ori = c.orientation.ptr<float>(y);
+    const double dy = y - v;
+    const double cy = (dy + half) * inv_cell - 0.5;  // cell centres at 0 .. cells-1
+    if (cy <= -1.0 || cy >= s.cells) continue;
+    const int iy = static_cast<int>(std::floor(cy));
+    const double fy = cy - iy;
+    for (int x = x0; x <= x1; ++x) {
+      const double dx = x - u;
+      const double cx = (dx + half) * inv_cell - 0.5;
+      if (cx <= -1.0 || cx >= s.cells) continue;
+      const int ix = static_cast<int>(std::floor(cx));
+      const double fx = cx - ix;
+      const double w = mag[x] * std::exp(-(dx * dx + dy * dy) * inv2s2);
+      double o = ori[x];
+      if (o >= s.bins) o -= s.bins;
+      const int io = static_cast<int>(o);
+      const double fo = o - io;
+      const int io1 = io + 1 == s.bins ? 0 : io + 1;
+      for (int ky = 0; ky < 2; ++ky) {
+        const int cyi = iy + ky;
+        if (cyi < 0 || cyi >= s.cells) continue;
+        const double wy = ky ? fy : 1.0 - fy;
+        for (int kx = 0; kx < 2; ++kx) {
+          const int cxi = ix + kx;
+          if (cxi < 0 || cxi >= s.cells) continue;
+          const double wxy = w * wy * (kx ? fx : 1.0 - fx);
+          float* h = out + (cyi * s.cells + cxi) * s.bins;
+          h[io] += static_cast<float>(wxy * (1.0 - fo));
+          h[io1] += static_cast<float>(wxy * fo);
+        }
+      }
+    }
+  }
+  // SIFT's normalisation: unit length, clipped at 0.2, unit length again.
+  for (int pass = 0; pass < 2; ++pass) {
+    double norm = 0;
+    for (int k = 0; k < dim; ++k) norm += double(out[k]) * out[k];
+    norm = std::sqrt(norm);
+    if (norm < 1e-9) return;
+    for (int k = 0; k < dim; ++k) out[k] = static_cast<float>(pass == 0 ? std::min(out[k] / norm, 0.2) : out[k] / norm);
+  }
+}
+
+// The canonical pose of a shape and its features.
+struct Described {
+  Similarity pose;  // canonical -> image
+  Shape canonical;
+};
+
+Described Describe(const LandmarkModel& model, const RegressionStage& stage, const cv::Mat& grey,
+                   const Shape& shape, float* features) {
+  Described d;
+  d.pose = AlignSimilarity(model.shape.mean, shape);
+  d.canonical = d.pose.Inverse().Apply(shape);
+  const OrientationCanvas c = MakeOrientationCanvas(grey, d.pose, model.canvas, model.smoothing, stage.bins);
+  RegressionFeatures(c, stage, d.canonical, features);
+  return d;
+}
+
+Shape Moved(const Described& d, const Eigen::RowVectorXf& delta) {
+  Shape c = d.canonical;
+  for (Eigen::Index i = 0; i < c.rows(); ++i) {
+    c(i, 0) += delta(2 * i);
+    c(i, 1) += delta(2 * i + 1);
+  }
+  return d.pose.Apply(c);
+}
+
+using RowMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// X^T X of the rows in [begin, end), column blocks in parallel.
+Eigen::MatrixXd Gram(const RowMatrixXf& x, Eigen::Index begin, Eigen::Index end, int threads) {
+  const Eigen::Index d = x.cols(), n = end - begin;
+  Eigen::MatrixXd g(d, d);
+  constexpr Eigen::Index kBlock = 256;
+  const size_t blocks = static_cast<size_t>((d + kBlock - 1) / kBlock);
+  const auto rows = x.middleRows(begin, n);
+  (void)ParallelFor(blocks, threads, [&](size_t b, int) {
+    const Eigen::Index c0 = static_cast<Eigen::Index>(b) * kBlock, nc = std::min(kBlock, d - c0);
+    const Eigen::MatrixXf part = rows.transpose() * rows.middleCols(c0, nc);
+    g.middleCols(c0, nc) = part.cast<double>();
+    return Status::Ok();
+  });
+  return g;
+}
+
+}  // namespace
+
+void RegressionFeatures(const OrientationCanvas& canvas, const RegressionStage& stage, const Shape& canonical,
+                        float* out) {
+  const int dim = PointFeatureSize(stage);
+  for (Eigen::Index i = 0; i < canonical.rows(); ++i)
+    PointFeatures(canvas, stage, canonical(i, 0), canonical(i, 1), out + i * dim);
+}
+
+Shape ApplyRegressionStage(const LandmarkModel& model, const RegressionStage& stage, const cv::Mat& grey,
+                           const Shape& shape) {
+  Eigen::RowVectorXf phi(stage.features());
+  const Described d = Describe(model, stage, grey, shape, phi.data());
+  const Eigen::RowVectorXf delta = (phi - stage.feature_mean) * stage.weights + stage.bias;
+  return Moved(d, delta);
+}
+
+Status TrainRegressionStage(const LandmarkModel& model, RegressionStage* stage,
+                            std::vector<RegressionSample>* samples, const std::vector<double>& ridges,
+                            int first_validation_face, int threads) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const int npts = model.shape.size();
+  const Eigen::Index d = static_cast<Eigen::Index>(npts) * PointFeatureSize(*stage);
+  const Eigen::Index out = 2 * npts;
+  // Training rows first, held-out faces last.
+  std::stable_partition(samples->begin(), samples->end(),
+                        [&](const RegressionSample& s) { return s.face < first_validation_face; });
+  const Eigen::Index n = static_cast<Eigen::Index>(samples->size());
+  const Eigen::Index nt = static_cast<Eigen::Index>(std::count_if(
+      samples->begin(), samples->end(), [&](const RegressionSample& s) { return s.face < first_validation_face; }));
+  if (nt < 2) return FailedPrecondition("too few training samples for a regression stage");
+  RowMatrixXf phi(n, d);
+  RowMatrixXf target(n, out);
+  std::vector<Described> described(static_cast<size_t>(n));
+  PERCEPT_RETURN_IF_ERROR(ParallelFor(static_cast<size_t>(n), threads, [&](size_t i, int) {
+    const RegressionSample& s = (*samples)[i];
+    const Eigen::Index r = static_cast<Eigen::Index>(i);
+    described[i] = Describe(model, *stage, *s.grey, s.current, phi.row(r).data());
+    const Shape truth = described[i].pose.Inverse().Apply(*s.truth);
+    for (int k = 0; k < npts; ++k) {
+      target(r, 2 * k) = static_cast<float>(truth(k, 0) - described[i].canonical(k, 0));
+      target(r, 2 * k + 1) = static_cast<float>(truth(k, 1) - described[i].canonical(k, 1));
+    }
+    return Status::Ok();
+  }));
+  // Ridge regression on centred rows: W = (X^T X + lambda I)^-1 X^T Y, or in
+  // its dual form X^T (X X^T + lambda I)^-1 Y when there are fewer rows than
+  // features. lambda is a share of the mean feature energy, trace / d.
+  auto solve = [&](Eigen::Index rows, const Eigen::MatrixXd* gram, double ridge_share, Eigen::MatrixXf* w,
+                   Eigen::RowVectorXf* mean_x, Eigen::RowVectorXf* bias) {
+    const auto x = phi.topRows(rows);
+    const auto y = target.topRows(rows);
+    const Eigen::RowVectorXd mx = x.cast<double>().colwise().mean();
+    const Eigen::RowVectorXd my = y.cast<double>().colwise().mean();
+    if (gram) {
+      Eigen::MatrixXd a = *gram - static_cast<double>(rows) * mx.transpose() * mx;
+      a.diagonal().array() += ridge_share * a.trace() / static_cast<double>(d);
+      const Eigen::MatrixXd b = (x.transpose() * y).cast<double>() - static_cast<double>(rows) * mx.transpose() * my;
+      *w = Eigen::LLT<Eigen::MatrixXd>(a).solve(b).cast<float>();
+    } else {
+      const RowMatrixXf xc = x.rowwise() - mx.cast<float>();
+      Eigen::MatrixXd k = (xc * xc.transpose()).cast<double>();
+      k.diagonal().array() += ridge_share * k.trace() / static_cast<double>(d);
+      const Eigen::MatrixXd yc = y.cast<double>().rowwise() - my;
+      const Eigen::MatrixXf alpha = Eigen::LLT<Eigen::MatrixXd>(k).solve(yc).cast<float>();
+      *w = xc.transpose() * alpha;
+    }
+    *mean_x = mx.cast<float>();
+    *bias = my.cast<float>();
+  };
+  const bool primal = nt >= d;
+  Eigen::MatrixXd gram_train;
+  if (primal) gram_train = Gram(phi, 0, nt, threads);
+  double ridge = ridges.empty() ? 0.01 : ridges.front();
+  if (ridges.size() > 1 && n > nt) {
+    double best = std::numeric_limits<double>::infinity();
+    for (double r : ridges) {
+      Eigen::MatrixXf w;
+      Eigen::RowVectorXf mx, bias;
+      solve(nt, primal ? &gram_train : nullptr, r, &w, &mx, &bias);
+      const RowMatrixXf pred = ((phi.bottomRows(n - nt).rowwise() - mx) * w).rowwise() + bias;
+      const RowMatrixXf diff = pred - target.bottomRows(n - nt);
+      double err = 0;
+      for (Eigen::Index i = 0; i < diff.rows(); ++i)
+        for (int k = 0; k < npts; ++k) err += std::hypot(diff(i, 2 * k), diff(i, 2 * k + 1));
+      err /= static_cast<double>(diff.rows()) * npts;
+      spdlog::debug("train-landmarks: regression ridge {} held-out error {:.3f} px", r, err);
+      if (err < best) {
+        best = err;
+        ridge = r;
+      }
+    }
+  }
+  if (n >= d) {
+    const Eigen::MatrixXd gram = n > nt ? Eigen::MatrixXd((primal ? gram_train : Gram(phi, 0, nt, threads)) +
+                                                          Gram(phi, nt, n, threads))
+                                        : gram_train;
+    solve(n, &gram, ridge, &stage->weights, &stage->feature_mean, &stage->bias);
+  } else {
+    solve(n, nullptr, ridge, &stage->weights, &stage->feature_mean, &stage->bias);
+  }
+  stage->ridge = ridge;
+  // Move every sample by the stage.
+  double before = 0, after = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Eigen::RowVectorXf delta = (phi.row(i) - stage->feature_mean) * stage->weights + stage->bias;
+    const size_t s = static_cast<size_t>(i);
+    (*samples)[s].current = Moved(described[s], delta);
+    for (int k = 0; k < npts; ++k) {
+      before += std::hypot(target(i, 2 * k), target(i, 2 * k + 1));
+      after += std::hypot(target(i, 2 * k) - delta(2 * k), target(i, 2 * k + 1) - delta(2 * k + 1));
+    }
+  }
+  spdlog::info("train-landmarks: regression stage (cell {} px, ridge {}): mean training error {:.2f} -> {:.2f} "
+               "canonical px over {} starts, {:.1f} s",
+               stage->cell, ridge, before / (n * npts), after / (n * npts), n,
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+  return Status::Ok();
+}
+
+}  // namespace percept::recognition2d::internal

@@ -1,0 +1,50 @@
+// Supervised-descent stages of the landmark locator (private to the module):
+// orientation-histogram features of every point in the canonical frame, one
+// stage's update, and a stage's training by ridge regression.
+#pragma once
+
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "percept/core/status.h"
+#include "percept/recognition2d/landmarks.h"
+
+namespace percept::recognition2d::internal {
+
+// The face warped into the canonical frame (`pose` maps canonical to image
+// coordinates), smoothed, as gradient magnitude and orientation in bins
+// [0, bins) (CV_32F, size x size).
+struct OrientationCanvas {
+  cv::Mat magnitude, orientation;
+};
+OrientationCanvas MakeOrientationCanvas(const cv::Mat& grey, const Similarity& pose, int size,
+                                        double sigma, int bins);
+
+int PointFeatureSize(const RegressionStage& stage);
+
+// The features of every point of `canonical` (canonical coordinates), one
+// PointFeatureSize block per point, into `out`.
+void RegressionFeatures(const OrientationCanvas& canvas, const RegressionStage& stage,
+                        const Shape& canonical, float* out);
+
+// One stage's update of `shape` (image coordinates).
+Shape ApplyRegressionStage(const LandmarkModel& model, const RegressionStage& stage,
+                           const cv::Mat& grey, const Shape& shape);
+
+struct RegressionSample {
+  const cv::Mat* grey = nullptr;
+  const Shape* truth = nullptr;
+  int face = 0;  // samples of one face share it: held-out faces are whole
+  Shape current;
+};
+
+// Learns `stage` (its cells, cell and bins set by the caller) from the
+// samples, choosing the ridge among `ridges` on the faces numbered
+// >= first_validation_face, then moves every sample's current shape by the
+// stage.
+Status TrainRegressionStage(const LandmarkModel& model, RegressionStage* stage,
+                            std::vector<RegressionSample>* samples, const std::vector<double>& ridges,
+                            int first_validation_face, int threads);
+
+}  // namespace percept::recognition2d::internal

@@ -1,0 +1,165 @@
+// The landmark locator's supervised-descent stages (private units of the
+// module, tested directly): orientation-histogram features, a stage learned
+// on synthetic faces, base64 float arrays in model files, and the iBUG-68
+// mirror map.
+#include "regression.h"
+
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
+
+#include "json_file.h"
+#include "percept/recognition2d/landmarks.h"
+
+namespace percept::recognition2d {
+namespace {
+
+using internal::RegressionSample;
+
+TEST(FloatsInJson, RoundTripAndRejectWrongLengthsAndCharacters) {
+  for (size_t n : {0u, 1u, 2u, 3u, 7u}) {
+    std::vector<float> v(n);
+    for (size_t i = 0; i < n; ++i) v[i] = static_cast<float>(i) * -1.25f + 1e-7f;
+    const std::string text = internal::EncodeFloats(v.data(), n);
+    EXPECT_EQ(text.size(), (4 * n + 2) / 3 * 4);
+    std::vector<float> back(n, 99.f);
+    ASSERT_TRUE(internal::DecodeFloats(text, n, back.data())) << n;
+    EXPECT_EQ(back, v);
+    if (n == 0) continue;
+    EXPECT_FALSE(internal::DecodeFloats(text, n + 1, back.data()));  // one float more than the text holds
+    std::string bad = text;
+    bad[0] = '*';
+    EXPECT_FALSE(internal::DecodeFloats(bad, n, back.data()));
+  }
+  // '=' only pads the last group: 1 float = 4 bytes = "xxxxxx==".
+  const float one = 3.5f;
+  std::string text = internal::EncodeFloats(&one, 1);
+  ASSERT_EQ(text.substr(6), "==");
+  float back = 0;
+  text[2] = '=';
+  EXPECT_FALSE(internal::DecodeFloats(text, 1, &back));
+}
+
+TEST(MirrorIbug68, SwapsPartnersAndIsItsOwnInverse) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(0, 200);
+  Shape s(68, 2);
+  for (int i = 0; i < 68; ++i) s.row(i) << u(rng), u(rng);
+  const Shape m = MirrorIbug68(s, 256);
+  // The subject's right outer eye corner (36) becomes the left one (45).
+  EXPECT_DOUBLE_EQ(m(45, 0), 255 - s(36, 0));
+  EXPECT_DOUBLE_EQ(m(45, 1), s(36, 1));
+  EXPECT_DOUBLE_EQ(m(8, 0), 255 - s(8, 0));  // the chin stays the chin
+  EXPECT_DOUBLE_EQ(m(0, 0), 255 - s(16, 0));
+  EXPECT_DOUBLE_EQ(m(48, 0), 255 - s(54, 0));
+  EXPECT_LT((MirrorIbug68(m, 256) - s).norm(), 1e-12);
+}
+
+// A canvas-sized image, a vertical step edge at x = 100: the gradient points
+// along +x, orientation bin 0.
+TEST(RegressionFeatures, HistogramOfAStepEdgeHoldsOnlyItsOrientation) {
+  cv::Mat grey(220, 220, CV_8U, cv::Scalar(20));
+  grey.colRange(100, 220).setTo(200);
+  RegressionStage stage;
+  stage.cells = 3;
+  stage.cell = 8;
+  stage.bins = 8;
+  const internal::OrientationCanvas c = internal::MakeOrientationCanvas(grey, Similarity{}, 220, 1.0, stage.bins);
+  Shape pts(1, 2);
+  pts << 100, 110;
+  std::vector<float> f(static_cast<size_t>(internal::PointFeatureSize(stage)));
+  internal::RegressionFeatures(c, stage, pts, f.data());
+  double norm = 0, off_bin = 0;
+  for (size_t k = 0; k < f.size(); ++k) {
+    norm += double(f[k]) * f[k];
+    const size_t bin = k % 8;
+    if (bin != 0 && bin != 1 && bin != 7) off_bin += std::abs(f[k]);
+  }
+  EXPECT_NEAR(norm, 1.0, 1e-5);
+  EXPECT_LT(off_bin, 1e-4);
+  // The middle column of cells sits on the edge: it holds the most.
+  const int per_cell = stage.bins;
+  auto cell_energy = [&](int cx, int cy) {
+    double e = 0;
+    for (int b = 0; b < per_cell; ++b) e += f[static_cast<size_t>((cy * 3 + cx) * per_cell + b)];
+    return e;
+  };
+  EXPECT_GT(cell_energy(1, 1), cell_energy(0, 1));
+  EXPECT_GT(cell_energy(1, 1), cell_energy(2, 1));
+}
+
+// Synthetic faces: 10 dark dots at a shape's points (shape noise, then a
+// random similarity), drawn on a textured background. Two stages learned from
+// perturbed starts must bring held-out faces' starts much closer.
+struct SyntheticFace {
+  cv::Mat grey;
+  Shape truth;
+};
+
+SyntheticFace MakeFace(const Shape& mean, std::mt19937* rng) {
+  std::normal_distribution<double> n(0, 1);
+  std::uniform_real_distribution<double> u(-1, 1);
+  SyntheticFace f;
+  f.grey = cv::Mat(256, 256, CV_8U);
+  cv::randu(f.grey, 90, 130);
+  cv::GaussianBlur(f.grey, f.grey, cv::Size(0, 0), 2.0);
+  Shape s = mean;
+  for (Eigen::Index i = 0; i < s.rows(); ++i) s.row(i) += Eigen::RowVector2d(n(*rng), n(*rng)) * 2.0;
+  Similarity t;
+  const double sc = 1.0 + 0.1 * u(*rng), rot = 0.1 * u(*rng);
+  t.a = sc * std::cos(rot);
+  t.b = sc * std::sin(rot);
+  t.tx = 18 + 6 * u(*rng);
+  t.ty = 18 + 6 * u(*rng);
+  f.truth = t.Apply(s);
+  for (Eigen::Index i = 0; i < s.rows(); ++i)
+    cv::circle(f.grey, cv::Point2d(f.truth(i, 0), f.truth(i, 1)), 4, cv::Scalar(10 + 15 * (i % 5)), cv::FILLED,
+               cv::LINE_AA);
+  return f;
+}
+
+TEST(RegressionStage, LearnedStagesBringHeldOutStartsCloser) {
+  std::mt19937 rng(11);
+  LandmarkModel model;
+  model.canvas = 220;
+  model.smoothing = 1.0;
+  model.shape.mean.resize(10, 2);
+  for (int i = 0; i < 10; ++i)
+    model.shape.mean.row(i) << 110 + 60 * std::cos(0.6 * i + 0.3), 110 + 50 * std::sin(0.6 * i + 0.3);
+  std::vector<SyntheticFace> faces;
+  for (int i = 0; i < 260; ++i) faces.push_back(MakeFace(model.shape.mean, &rng));
+  // Starts: the true shape shifted by up to 8 px and scaled by up to 8%.
+  std::uniform_real_distribution<double> u(-1, 1);
+  auto start = [&](const Shape& truth) {
+    const Eigen::RowVector2d c = truth.colwise().mean();
+    Shape s = ((truth.rowwise() - c) * (1.0 + 0.08 * u(rng))).rowwise() + c;
+    s.rowwise() += Eigen::RowVector2d(8 * u(rng), 8 * u(rng));
+    return s;
+  };
+  std::vector<RegressionSample> train;
+  for (int i = 0; i < 200; ++i)
+    for (int k = 0; k < 3; ++k) train.push_back({&faces[i].grey, &faces[i].truth, i, start(faces[i].truth)});
+  std::vector<RegressionStage> stages(2);
+  stages[0].cell = 10;
+  stages[1].cell = 6;
+  for (RegressionStage& st : stages)
+    ASSERT_TRUE(internal::TrainRegressionStage(model, &st, &train, {0.01, 0.1, 1.0}, 170, 2).ok());
+  EXPECT_EQ(stages[0].features(), 10 * internal::PointFeatureSize(stages[0]));
+  double before = 0, after = 0;
+  for (int i = 200; i < 260; ++i) {
+    Shape s = start(faces[i].truth);
+    before += (s - faces[i].truth).rowwise().norm().mean();
+    for (const RegressionStage& st : stages) s = internal::ApplyRegressionStage(model, st, faces[i].grey, s);
+    after += (s - faces[i].truth).rowwise().norm().mean();
+  }
+  before /= 60;
+  after /= 60;
+  std::printf("held-out mean point error: %.2f px -> %.2f px\n", before, after);
+  EXPECT_GT(before, 4.0);
+  EXPECT_LT(after, 0.4 * before);
+}
+
+}  // namespace
+}  // namespace percept::recognition2d
