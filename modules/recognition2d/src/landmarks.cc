@@ -551,7 +551,7 @@ Status TrainRegression(LandmarkModel* model, const std::vector<LoadedFace>& trai
   const std::vector<int>& cells = options.regression_cells;
   for (int k = 0; k < stages; ++k) {
     RegressionStage stage;
-    stage.cells = 3;
+    stage.cells = options.regression_grid;
     stage.cell = cells.empty() ? 10 : cells[std::min(static_cast<size_t>(k), cells.size() - 1)];
     PERCEPT_RETURN_IF_ERROR(
         internal::TrainRegressionStage(*model, &stage, &samples, options.ridges, first_validation, threads));

@@ -114,9 +114,10 @@ struct LandmarkTrainOptions {
   int threads = 0;
   // Regression stages after the levels: -1 = 4 for method sdm, none otherwise.
   int regression_stages = -1;
-  // Cell side per stage in canonical pixels (3 x 3 cells per point); the
-  // last repeats for further stages.
+  // Cell side per stage in canonical pixels (regression_grid^2 cells per
+  // point); the last repeats for further stages.
   std::vector<int> regression_cells = {16, 12, 10, 8};
+  int regression_grid = 3;
   // Training starts per face for the regression: the detector's box, and
   // (perturbations - 1) more drawn from the other faces' start errors.
   int perturbations = 5;
