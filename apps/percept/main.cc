@@ -529,9 +529,24 @@ int main(int argc, char** argv) {
   train_lm->add_option("--images", train_lm_args.images, "folder of annotated images")->required();
   train_lm->add_option("--out", train_lm_args.out, "write the model here")->required();
   train_lm->add_option("--config", train_lm_args.config,
-                       "YAML of training options (method: ccsm|psm|asm, tree: mst|star|chain, patch, "
-                       "final_iterations, salient_points, lambdas, validation_faces, face_cascade)");
+                       "YAML of training options (method: sdm|ccsm|psm|asm, tree: mst|star|chain, patch, "
+                       "final_iterations, salient_points, lambdas, validation_faces, face_cascade, "
+                       "regression_stages, regression_cells, regression_grid, perturbations, ridges, mirror)");
   train_lm->add_option("--threads", train_lm_args.threads, "worker threads; 0 = all cores")
+      ->check(CLI::NonNegativeNumber);
+
+  percept::app::TrainPartsArgs train_parts_args;
+  auto* train_parts = app.add_subcommand(
+      "train-parts", "train a face part model (root + 9 landmark-group parts) on NAME.jpg + NAME.pts pairs");
+  train_parts->add_option("--images", train_parts_args.images, "folder of annotated faces")->required();
+  train_parts->add_option("--negatives", train_parts_args.negatives, "folder of images without faces")
+      ->required();
+  train_parts->add_option("--out", train_parts_args.out, "write the model (percept JSON) here")->required();
+  train_parts->add_option("--config", train_parts_args.config,
+                          "YAML of training options (name, root_cells, part_cells, svm_c, mining_rounds, "
+                          "random_negatives, hard_negatives, max_negative_side, min_threshold, "
+                          "false_detections_per_image)");
+  train_parts->add_option("--threads", train_parts_args.threads, "worker threads; 0 = all cores")
       ->check(CLI::NonNegativeNumber);
 
   try {
@@ -565,6 +580,7 @@ int main(int argc, char** argv) {
     }
     if (app.got_subcommand("ba")) return RunBa(ba_args);
     if (app.got_subcommand("train-landmarks")) return percept::app::RunTrainLandmarks(train_lm_args);
+    if (app.got_subcommand("train-parts")) return percept::app::RunTrainParts(train_parts_args);
     if (app.got_subcommand("train-3d")) return percept::app::RunTrain3d(train3d_args);
     if (app.got_subcommand("stages")) {
       if (markdown) {

@@ -1,6 +1,8 @@
 #include "recognition_commands.h"
 
+#include <algorithm>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <sstream>
 
@@ -12,6 +14,8 @@
 #include "percept/core/atomic_file.h"
 #include "percept/core/strings.h"
 #include "percept/recognition2d/landmarks.h"
+#include "percept/recognition2d/part_model.h"
+#include "percept/recognition2d/train_parts.h"
 
 namespace percept::app {
 
@@ -129,9 +133,11 @@ int FinishLandmarks(const LandmarksArgs& args, const pipeline::RunReport& report
 
 namespace {
 
-// The training options from a YAML map; unknown keys and wrong types are
-// errors at file:line:col.
-Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOptions* o) {
+// A YAML map of training options: `fn(key, value, at)` reads one key
+// (`at` is "file:line:col: "); keys outside `keys` are errors with a
+// suggestion, and YAML type errors name the key's position.
+Status ReadOptionsFile(const std::string& path, const std::vector<std::string>& keys,
+                       const std::function<Status(const std::string&, const YAML::Node&, const std::string&)>& fn) {
   YAML::Node root;
   try {
     root = YAML::LoadFile(path);
@@ -140,71 +146,153 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
                            std::to_string(e.mark.column + 1) + ": " + e.msg);
   }
   if (!root.IsMap()) return InvalidArgument(path + ":1:1: expected a map of training options");
-  const std::vector<std::string> keys = {"method", "tree", "patch", "final_iterations", "salient_points",
-                                         "lambdas", "validation_faces", "face_cascade",
-                                         "regression_stages", "regression_cells", "perturbations", "ridges",
-                                         "mirror"};
   for (const auto& kv : root) {
     const std::string key = kv.first.as<std::string>();
     const YAML::Mark m = kv.first.Mark();
     const std::string at = path + ":" + std::to_string(m.line + 1) + ":" + std::to_string(m.column + 1) + ": ";
+    if (std::find(keys.begin(), keys.end(), key) == keys.end()) {
+      std::string msg = at + "unknown key '" + key + "'";
+      const std::string near = ClosestMatch(key, keys);
+      if (!near.empty()) msg += "; did you mean '" + near + "'?";
+      return InvalidArgument(msg + " (accepted: " + Join(keys, ", ") + ")");
+    }
     try {
-      if (key == "method") {
-        StatusOr<recognition2d::LandmarkMethod> method =
-            recognition2d::ParseLandmarkMethod(kv.second.as<std::string>());
-        if (!method.ok()) return InvalidArgument(at + method.status().message());
-        o->method = *method;
-      } else if (key == "tree") {
-        o->tree = kv.second.as<std::string>();
-        if (o->tree != "mst" && o->tree != "star" && o->tree != "chain")
-          return InvalidArgument(at + "tree: expected mst, star or chain");
-      } else if (key == "patch") {
-        o->patch = kv.second.as<int>();
-        if (o->patch < 5 || o->patch > 41) return InvalidArgument(at + "patch: expected 5 to 41 pixels");
-      } else if (key == "final_iterations") {
-        o->final_iterations = kv.second.as<int>();
-        if (o->final_iterations < 1 || o->final_iterations > 20)
-          return InvalidArgument(at + "final_iterations: expected 1 to 20");
-      } else if (key == "salient_points") {
-        o->salient_points = kv.second.as<std::vector<int>>();
-      } else if (key == "lambdas") {
-        o->lambdas = kv.second.as<std::vector<double>>();
-        if (o->lambdas.empty()) return InvalidArgument(at + "lambdas: expected at least one value");
-      } else if (key == "validation_faces") {
-        o->validation_faces = kv.second.as<int>();
-      } else if (key == "regression_stages") {
-        o->regression_stages = kv.second.as<int>();
-        if (o->regression_stages < 0 || o->regression_stages > 10)
-          return InvalidArgument(at + "regression_stages: expected 0 to 10");
-      } else if (key == "perturbations") {
-        o->perturbations = kv.second.as<int>();
-        if (o->perturbations < 1 || o->perturbations > 50)
-          return InvalidArgument(at + "perturbations: expected 1 to 50");
-      } else if (key == "regression_cells") {
-        o->regression_cells = kv.second.as<std::vector<int>>();
-        if (o->regression_cells.empty()) return InvalidArgument(at + "regression_cells: expected at least one value");
-        for (int c : o->regression_cells)
-          if (c < 2 || c > 32) return InvalidArgument(at + "regression_cells: expected 2 to 32 pixels per cell");
-      } else if (key == "mirror") {
-        o->mirror = kv.second.as<bool>();
-      } else if (key == "ridges") {
-        o->ridges = kv.second.as<std::vector<double>>();
-        if (o->ridges.empty()) return InvalidArgument(at + "ridges: expected at least one value");
-        for (double r : o->ridges)
-          if (!(r > 0)) return InvalidArgument(at + "ridges: expected positive values");
-      } else if (key == "face_cascade") {
-        o->face_cascade = kv.second.as<std::string>();
-      } else {
-        std::string msg = at + "unknown key '" + key + "'";
-        const std::string near = ClosestMatch(key, keys);
-        if (!near.empty()) msg += "; did you mean '" + near + "'?";
-        return InvalidArgument(msg + " (accepted: " + Join(keys, ", ") + ")");
-      }
+      PERCEPT_RETURN_IF_ERROR(fn(key, kv.second, at));
     } catch (const YAML::Exception& e) {
       return InvalidArgument(at + key + ": wrong type (" + e.msg + ")");
     }
   }
   return Status::Ok();
+}
+
+// The landmark training options; errors at file:line:col.
+Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOptions* o) {
+  const std::vector<std::string> keys = {"method", "tree", "patch", "final_iterations", "salient_points",
+                                         "lambdas", "validation_faces", "face_cascade", "regression_stages",
+                                         "regression_cells", "regression_grid", "perturbations", "ridges",
+                                         "mirror"};
+  return ReadOptionsFile(path, keys, [&](const std::string& key, const YAML::Node& v, const std::string& at) {
+    if (key == "method") {
+      StatusOr<recognition2d::LandmarkMethod> method =
+          recognition2d::ParseLandmarkMethod(v.as<std::string>());
+      if (!method.ok()) return InvalidArgument(at + method.status().message());
+      o->method = *method;
+    } else if (key == "tree") {
+      o->tree = v.as<std::string>();
+      if (o->tree != "mst" && o->tree != "star" && o->tree != "chain")
+        return InvalidArgument(at + "tree: expected mst, star or chain");
+    } else if (key == "patch") {
+      o->patch = v.as<int>();
+      if (o->patch < 5 || o->patch > 41) return InvalidArgument(at + "patch: expected 5 to 41 pixels");
+    } else if (key == "final_iterations") {
+      o->final_iterations = v.as<int>();
+      if (o->final_iterations < 1 || o->final_iterations > 20)
+        return InvalidArgument(at + "final_iterations: expected 1 to 20");
+    } else if (key == "salient_points") {
+      o->salient_points = v.as<std::vector<int>>();
+    } else if (key == "lambdas") {
+      o->lambdas = v.as<std::vector<double>>();
+      if (o->lambdas.empty()) return InvalidArgument(at + "lambdas: expected at least one value");
+    } else if (key == "validation_faces") {
+      o->validation_faces = v.as<int>();
+    } else if (key == "regression_stages") {
+      o->regression_stages = v.as<int>();
+      if (o->regression_stages < 0 || o->regression_stages > 10)
+        return InvalidArgument(at + "regression_stages: expected 0 to 10");
+    } else if (key == "perturbations") {
+      o->perturbations = v.as<int>();
+      if (o->perturbations < 1 || o->perturbations > 50)
+        return InvalidArgument(at + "perturbations: expected 1 to 50");
+    } else if (key == "regression_cells") {
+      o->regression_cells = v.as<std::vector<int>>();
+      if (o->regression_cells.empty()) return InvalidArgument(at + "regression_cells: expected at least one value");
+      for (int c : o->regression_cells)
+        if (c < 2 || c > 32) return InvalidArgument(at + "regression_cells: expected 2 to 32 pixels per cell");
+    } else if (key == "regression_grid") {
+      o->regression_grid = v.as<int>();
+      if (o->regression_grid < 1 || o->regression_grid > 6)
+        return InvalidArgument(at + "regression_grid: expected 1 to 6 cells per side");
+    } else if (key == "mirror") {
+      o->mirror = v.as<bool>();
+    } else if (key == "ridges") {
+      o->ridges = v.as<std::vector<double>>();
+      if (o->ridges.empty()) return InvalidArgument(at + "ridges: expected at least one value");
+      for (double r : o->ridges)
+        if (!(r > 0)) return InvalidArgument(at + "ridges: expected positive values");
+    } else if (key == "face_cascade") {
+      o->face_cascade = v.as<std::string>();
+    }
+    return Status::Ok();
+  });
+}
+
+// The part-model training options; errors at file:line:col.
+Status ReadPartTrainOptions(const std::string& path, recognition2d::PartTrainOptions* o) {
+  const std::vector<std::string> keys = {"name", "root_cells", "part_cells", "svm_c", "mining_rounds",
+                                         "random_negatives", "hard_negatives", "max_negative_side",
+                                         "min_threshold", "false_detections_per_image"};
+  return ReadOptionsFile(path, keys, [&](const std::string& key, const YAML::Node& v, const std::string& at) {
+    auto int_in = [&](int lo, int hi, int* out) {
+      *out = v.as<int>();
+      if (*out < lo || *out > hi)
+        return InvalidArgument(at + key + ": expected " + std::to_string(lo) + " to " + std::to_string(hi));
+      return Status::Ok();
+    };
+    if (key == "name") {
+      o->name = v.as<std::string>();
+      return Status::Ok();
+    }
+    if (key == "root_cells") return int_in(2, 32, &o->root_cells);
+    if (key == "part_cells") return int_in(2, 16, &o->part_cells);
+    if (key == "mining_rounds") return int_in(0, 10, &o->mining_rounds);
+    if (key == "random_negatives") return int_in(1, 10000, &o->random_negatives);
+    if (key == "hard_negatives") return int_in(0, 10000, &o->hard_negatives);
+    if (key == "max_negative_side") return int_in(64, 8192, &o->max_negative_side);
+    const double x = v.as<double>();
+    if (key == "svm_c") {
+      if (!(x > 0)) return InvalidArgument(at + "svm_c: expected a positive cost");
+      o->svm_c = x;
+    } else if (key == "min_threshold") {
+      o->min_threshold = x;
+    } else {
+      if (!(x >= 0)) return InvalidArgument(at + key + ": expected a rate >= 0");
+      o->false_detections_per_image = x;
+    }
+    return Status::Ok();
+  });
+}
+
+// The images of a folder with a NAME.pts of 68 points beside them; images
+// without one, or with a malformed one, are skipped with a warning.
+std::vector<recognition2d::TrainingFace> AnnotatedFaces(const std::string& dir, const std::string& command,
+                                                         size_t* skipped) {
+  std::error_code ec;
+  std::vector<std::string> images;
+  for (const auto& e : fs::directory_iterator(dir, ec)) {
+    const std::string ext = ToLower(e.path().extension().string());
+    if (ext == ".jpg" || ext == ".jpeg" || ext == ".png") images.push_back(e.path().string());
+  }
+  std::sort(images.begin(), images.end());
+  std::vector<recognition2d::TrainingFace> faces;
+  *skipped = 0;
+  for (const std::string& im : images) {
+    const std::string pts = fs::path(im).replace_extension(".pts").string();
+    if (!fs::exists(pts, ec)) {
+      spdlog::warn("{}: {} has no .pts file: skipped", command, im);
+      ++*skipped;
+      continue;
+    }
+    StatusOr<recognition2d::Shape> shape = recognition2d::ReadPts(pts, 68);
+    if (!shape.ok()) {
+      spdlog::warn("{}: skipped: {}", command, shape.status().message());
+      ++*skipped;
+      continue;
+    }
+    faces.push_back({im, *shape});
+  }
+  std::cout << command << ": " << faces.size() << " annotated faces in " << dir << " (" << *skipped
+            << " skipped: missing or malformed .pts)\n";
+  return faces;
 }
 
 }  // namespace
@@ -223,32 +311,8 @@ int RunTrainLandmarks(const TrainLandmarksArgs& args) {
       return 2;
     }
   }
-  // NAME.jpg (or .png) + NAME.pts pairs.
-  std::vector<std::string> images;
-  for (const auto& e : fs::directory_iterator(args.images, ec)) {
-    const std::string ext = ToLower(e.path().extension().string());
-    if (ext == ".jpg" || ext == ".jpeg" || ext == ".png") images.push_back(e.path().string());
-  }
-  std::sort(images.begin(), images.end());
-  std::vector<recognition2d::TrainingFace> faces;
   size_t skipped = 0;
-  for (const std::string& im : images) {
-    const std::string pts = fs::path(im).replace_extension(".pts").string();
-    if (!fs::exists(pts, ec)) {
-      spdlog::warn("train-landmarks: {} has no .pts file: skipped", im);
-      ++skipped;
-      continue;
-    }
-    StatusOr<recognition2d::Shape> shape = recognition2d::ReadPts(pts, 68);
-    if (!shape.ok()) {
-      spdlog::warn("train-landmarks: skipped: {}", shape.status().message());
-      ++skipped;
-      continue;
-    }
-    faces.push_back({im, *shape});
-  }
-  std::cout << "train-landmarks: " << faces.size() << " annotated faces in " << args.images << " ("
-            << skipped << " skipped: missing or malformed .pts)\n";
+  const std::vector<recognition2d::TrainingFace> faces = AnnotatedFaces(args.images, "train-landmarks", &skipped);
   StatusOr<recognition2d::LandmarkModel> model = recognition2d::TrainLandmarks(faces, options);
   if (!model.ok()) {
     std::cerr << "percept train-landmarks: " << model.status().message() << "\n";
@@ -262,6 +326,59 @@ int RunTrainLandmarks(const TrainLandmarksArgs& args) {
             << model->levels.size() << " level(s), " << model->regression.size() << " regression stage(s), "
             << model->shape.basis.cols() << " shape modes, trained on "
             << model->trained_faces << " faces (" << (skipped + model->skipped_faces) << " skipped)\n";
+  return 0;
+}
+
+
+int RunTrainParts(const TrainPartsArgs& args) {
+  std::error_code ec;
+  for (const auto& [flag, dir] : {std::pair<const char*, std::string>{"--images", args.images}, {"--negatives", args.negatives}}) {
+    if (!fs::is_directory(dir, ec)) {
+      std::cerr << "percept train-parts: " << flag << " " << dir << ": no such folder\n";
+      return 2;
+    }
+  }
+  const recognition2d::LandmarkGroups groups = recognition2d::FaceLandmarkGroups();
+  recognition2d::PartTrainOptions options;
+  options.name = "face";
+  options.part_names = groups.names;
+  options.threads = args.threads;
+  if (!args.config.empty()) {
+    if (Status s = ReadPartTrainOptions(args.config, &options); !s.ok()) {
+      std::cerr << "percept train-parts: " << s.message() << "\n";
+      return 2;
+    }
+  }
+  size_t skipped = 0;
+  std::vector<recognition2d::AnnotatedObject> objects;
+  for (const recognition2d::TrainingFace& f : AnnotatedFaces(args.images, "train-parts", &skipped))
+    objects.push_back(recognition2d::FaceObject(f.image_path, f.shape, groups));
+  std::vector<std::string> negatives;
+  for (const auto& e : fs::directory_iterator(args.negatives, ec)) {
+    const std::string ext = ToLower(e.path().extension().string());
+    if (ext == ".jpg" || ext == ".jpeg" || ext == ".png") negatives.push_back(e.path().string());
+  }
+  std::sort(negatives.begin(), negatives.end());
+  if (negatives.empty()) {
+    std::cerr << "percept train-parts: --negatives " << args.negatives << ": no .jpg or .png images\n";
+    return 2;
+  }
+  recognition2d::PartTrainReport report;
+  StatusOr<recognition2d::PartModel> model = recognition2d::TrainPartModel(objects, negatives, options, &report);
+  if (!model.ok()) {
+    std::cerr << "percept train-parts: " << model.status().message() << "\n";
+    return ExitCodeFor(model.status());
+  }
+  if (Status s = recognition2d::WritePartModel(*model, args.out); !s.ok()) {
+    std::cerr << "percept train-parts: " << s.message() << "\n";
+    return 1;
+  }
+  const recognition2d::Component& c = model->components[0];
+  std::cout << "wrote " << args.out << ": " << model->name << ", root " << c.root.width << "x" << c.root.height
+            << " cells, " << c.parts.size() << " parts at twice its resolution, threshold "
+            << Fixed(model->threshold, 2) << "; trained on " << report.objects << " objects ("
+            << (skipped + static_cast<size_t>(report.skipped)) << " skipped) against " << report.negative_images
+            << " negative images\n";
   return 0;
 }
 

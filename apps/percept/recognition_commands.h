@@ -5,7 +5,8 @@
 //                           detections.json (and the drawn PNGs);
 //   `percept landmarks`:    import_images -> landmarks_2d; writes NAME.pts per
 //                           image and summary.json (and the drawn PNGs).
-// `percept train-landmarks` trains directly (no pipeline).
+// `percept train-landmarks` and `percept train-parts` train directly (no
+// pipeline).
 #pragma once
 
 #include <string>
@@ -48,5 +49,16 @@ struct TrainLandmarksArgs {
 
 // Returns the exit code.
 int RunTrainLandmarks(const TrainLandmarksArgs& args);
+
+struct TrainPartsArgs {
+  std::string images;       // NAME.jpg + NAME.pts pairs (68 points: the face model's parts)
+  std::string negatives;    // images without the object
+  std::string out;          // the part model (percept JSON)
+  std::string config;       // optional YAML of training options
+  int threads = 0;
+};
+
+// Returns the exit code.
+int RunTrainParts(const TrainPartsArgs& args);
 
 }  // namespace percept::app

@@ -1,0 +1,479 @@
+#include "percept/recognition2d/train_parts.h"
+
+#include <algorithm>
+#include <cmath>
+#include <mutex>
+#include <numeric>
+#include <random>
+
+#include <spdlog/spdlog.h>
+
+#include "percept/core/parallel.h"
+#include "percept/recognition2d/image.h"
+
+namespace percept::recognition2d {
+
+namespace {
+
+using Features = std::vector<float>;
+
+// w x h cells of a (padded) level map with their top-left at (x, y), in
+// FeatureMap order; false when the window leaves the map.
+bool Window(const FeatureMap& m, int x, int y, int w, int h, Features* out) {
+  if (x < 0 || y < 0 || x + w > m.width || y + h > m.height) return false;
+  out->resize(static_cast<size_t>(w) * h * kHogDims);
+  for (int j = 0; j < h; ++j)
+    std::copy(m.cell(x, y + j), m.cell(x, y + j) + static_cast<size_t>(w) * kHogDims,
+              out->data() + static_cast<size_t>(j) * w * kHogDims);
+  return true;
+}
+
+// The padded cell whose image position (FeaturePyramid::ToImageX) is nearest `pixel`.
+int CellAt(const FeaturePyramid& p, size_t level, double pixel, bool y) {
+  return static_cast<int>(std::lround(pixel / p.levels[level].cell_pixels - 1.0 + (y ? p.pad_y : p.pad_x)));
+}
+
+constexpr double kBiasFeature = 10.0;  // the SVM's bias as a feature: less regularised
+
+struct Svm {
+  std::vector<double> w;
+  double b = 0;
+  double Score(const Features& x) const {
+    double s = b;
+    for (size_t k = 0; k < x.size(); ++k) s += w[k] * x[k];
+    return s;
+  }
+};
+
+// The L1-loss (hinge) linear SVM by dual coordinate descent (Hsieh et al.
+// 2008, liblinear's solver), the bias a feature of value kBiasFeature.
+Svm TrainSvm(const std::vector<Features>& pos, const std::vector<Features>& neg, double c, std::mt19937* rng) {
+  const size_t n = pos.size() + neg.size();
+  const size_t d = pos.empty() ? 0 : pos[0].size();
+  std::vector<const Features*> x(n);
+  std::vector<double> y(n), alpha(n, 0.0), q(n);
+  for (size_t i = 0; i < n; ++i) {
+    x[i] = i < pos.size() ? &pos[i] : &neg[i - pos.size()];
+    y[i] = i < pos.size() ? 1.0 : -1.0;
+    double qq = kBiasFeature * kBiasFeature;
+    for (float v : *x[i]) qq += double(v) * v;
+    q[i] = qq;
+  }
+  std::vector<double> w(d + 1, 0.0);  // last: bias weight
+  std::vector<size_t> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  for (int epoch = 0; epoch < 60; ++epoch) {
+    std::shuffle(order.begin(), order.end(), *rng);
+    double max_pg = 0;
+    for (size_t i : order) {
+      const Features& xi = *x[i];
+      double s = w[d] * kBiasFeature;
+      for (size_t k = 0; k < d; ++k) s += w[k] * xi[k];
+      const double g = y[i] * s - 1.0;
+      double pg = g;
+      if (alpha[i] <= 0) pg = std::min(g, 0.0);
+      if (alpha[i] >= c) pg = std::max(g, 0.0);
+      max_pg = std::max(max_pg, std::abs(pg));
+      if (std::abs(pg) < 1e-12) continue;
+      const double old = alpha[i];
+      alpha[i] = std::clamp(old - g / q[i], 0.0, c);
+      const double step = (alpha[i] - old) * y[i];
+      for (size_t k = 0; k < d; ++k) w[k] += step * xi[k];
+      w[d] += step * kBiasFeature;
+    }
+    if (max_pg < 1e-3) break;
+  }
+  Svm svm;
+  svm.b = w[d] * kBiasFeature;
+  w.pop_back();
+  svm.w = std::move(w);
+  return svm;
+}
+
+// Platt scaling: p(object | s) = 1 / (1 + exp(-(a s + b))), fitted by Newton
+// steps on the log loss with Platt's smoothed targets.
+std::array<double, 2> Platt(const std::vector<double>& pos, const std::vector<double>& neg) {
+  const double tp = (pos.size() + 1.0) / (pos.size() + 2.0), tn = 1.0 / (neg.size() + 2.0);
+  double a = 1.0, b = 0.0;
+  for (int it = 0; it < 50; ++it) {
+    double g0 = 0, g1 = 0, h00 = 1e-9, h01 = 0, h11 = 1e-9;
+    auto add = [&](double s, double t) {
+      const double p = 1.0 / (1.0 + std::exp(-(a * s + b)));
+      const double r = p - t, w = p * (1 - p);
+      g0 += r * s;
+      g1 += r;
+      h00 += w * s * s;
+      h01 += w * s;
+      h11 += w;
+    };
+    for (double s : pos) add(s, tp);
+    for (double s : neg) add(s, tn);
+    const double det = h00 * h11 - h01 * h01;
+    if (!(std::abs(det) > 0)) break;
+    const double da = (h11 * g0 - h01 * g1) / det, db = (h00 * g1 - h01 * g0) / det;
+    a -= da;
+    b -= db;
+    if (std::abs(da) + std::abs(db) < 1e-9) break;
+  }
+  return {a, b};
+}
+
+struct FilterData {
+  int w = 0, h = 0;
+  bool root = false;
+  std::vector<Features> pos, neg;
+};
+
+// Up to `k` windows of one filter with the highest scores above -1 (margin
+// violators) on the levels [first, last) of a negative pyramid.
+void HardNegatives(const FeaturePyramid& p, size_t first, size_t last, const Svm& svm, const FilterData& f,
+                   int k, std::vector<Features>* out) {
+  FeatureMap filter(f.w, f.h);
+  for (size_t i = 0; i < filter.data.size(); ++i) filter.data[i] = static_cast<float>(svm.w[i]);
+  struct Hit {
+    double score;
+    size_t level;
+    int x, y;
+  };
+  std::vector<Hit> hits;
+  for (size_t l = first; l < last && l < p.levels.size(); ++l) {
+    const Grid r = FilterResponse(p.levels[l].features, filter);
+    for (Eigen::Index y = 0; y < r.rows(); ++y)
+      for (Eigen::Index x = 0; x < r.cols(); ++x) {
+        const double s = r(y, x) + svm.b;
+        if (s > -1.0) hits.push_back({s, l, static_cast<int>(x), static_cast<int>(y)});
+      }
+  }
+  std::sort(hits.begin(), hits.end(), [](const Hit& a, const Hit& b) { return a.score > b.score; });
+  int taken = 0;
+  Features win;
+  for (const Hit& h : hits) {
+    if (taken >= k) break;
+    if (Window(p.levels[h.level].features, h.x, h.y, f.w, f.h, &win)) {
+      out->push_back(win);
+      ++taken;
+    }
+  }
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5))];
+}
+
+}  // namespace
+
+LandmarkGroups FaceLandmarkGroups() {
+  LandmarkGroups g;
+  auto range = [](int a, int b) {
+    std::vector<int> v;
+    for (int i = a; i <= b; ++i) v.push_back(i);
+    return v;
+  };
+  g.names = {"jaw_right", "chin", "jaw_left", "brow_right", "brow_left", "eye_right", "eye_left", "nose", "mouth"};
+  g.points = {range(0, 5), range(6, 10), range(11, 16), range(17, 21), range(22, 26),
+              range(36, 41), range(42, 47), range(27, 35), range(48, 67)};
+  return g;
+}
+
+AnnotatedObject FaceObject(const std::string& image_path, const Eigen::Matrix<double, Eigen::Dynamic, 2>& points,
+                           const LandmarkGroups& groups) {
+  AnnotatedObject o;
+  o.image_path = image_path;
+  const Eigen::RowVector2d lo = points.colwise().minCoeff(), hi = points.colwise().maxCoeff();
+  // Pixel centres at integers: the box spans their edges.
+  o.box = {lo.x() - 0.5, lo.y() - 0.5, hi.x() + 0.5, hi.y() + 0.5};
+  for (const std::vector<int>& g : groups.points) {
+    Eigen::Vector2d m(0, 0);
+    for (int i : g) m += points.row(i).transpose();
+    o.parts.push_back(m / static_cast<double>(g.size()));
+  }
+  return o;
+}
+
+double AveragePrecision(std::vector<ScoredBox> detections, const std::vector<std::vector<Box>>& truth,
+                        double min_iou, int* true_positives) {
+  std::sort(detections.begin(), detections.end(),
+            [](const ScoredBox& a, const ScoredBox& b) { return a.score > b.score; });
+  size_t total = 0;
+  for (const auto& t : truth) total += t.size();
+  std::vector<std::vector<bool>> used(truth.size());
+  for (size_t i = 0; i < truth.size(); ++i) used[i].assign(truth[i].size(), false);
+  std::vector<double> precision, recall;
+  int tp = 0, fp = 0;
+  for (const ScoredBox& d : detections) {
+    double best = min_iou;
+    int arg = -1;
+    if (d.image >= 0 && static_cast<size_t>(d.image) < truth.size()) {
+      const auto& t = truth[static_cast<size_t>(d.image)];
+      for (size_t k = 0; k < t.size(); ++k) {
+        const double o = IoU(d.box, t[k]);
+        if (o >= best && !used[static_cast<size_t>(d.image)][k]) {
+          best = o;
+          arg = static_cast<int>(k);
+        }
+      }
+    }
+    if (arg >= 0) {
+      used[static_cast<size_t>(d.image)][static_cast<size_t>(arg)] = true;
+      ++tp;
+    } else {
+      ++fp;
+    }
+    precision.push_back(static_cast<double>(tp) / (tp + fp));
+    recall.push_back(total ? static_cast<double>(tp) / static_cast<double>(total) : 0.0);
+  }
+  if (true_positives) *true_positives = tp;
+  // Area under the precision envelope (VOC 2010 onwards).
+  double ap = 0, prev_recall = 0;
+  for (size_t i = 0; i < precision.size(); ++i) {
+    double envelope = 0;
+    for (size_t j = i; j < precision.size(); ++j) envelope = std::max(envelope, precision[j]);
+    ap += (recall[i] - prev_recall) * envelope;
+    prev_recall = recall[i];
+  }
+  return ap;
+}
+
+StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
+                                   const std::vector<std::string>& negative_images,
+                                   const PartTrainOptions& options, PartTrainReport* report) {
+  PartTrainReport rep;
+  if (objects.size() < 10) return InvalidArgument("train-parts: need at least 10 annotated objects, got " + std::to_string(objects.size()));
+  const size_t nparts = objects[0].parts.size();
+  for (const AnnotatedObject& o : objects) {
+    if (o.parts.size() != nparts)
+      return InvalidArgument("train-parts: " + o.image_path + ": " + std::to_string(o.parts.size()) +
+                             " parts, the first object has " + std::to_string(nparts));
+    if (!(o.box.width() > 0 && o.box.height() > 0)) return InvalidArgument("train-parts: " + o.image_path + ": empty box");
+  }
+  if (!options.parents.empty() && options.parents.size() != nparts)
+    return InvalidArgument("train-parts: parents: expected one per part (" + std::to_string(nparts) + ")");
+  const int threads = ResolveThreads(options.threads, objects.size());
+  std::mt19937 rng(7u);
+
+  // The model's skeleton: root size from the boxes' median aspect.
+  std::vector<double> aspects;
+  for (const AnnotatedObject& o : objects) aspects.push_back(o.box.height() / o.box.width());
+  const double aspect = Percentile(aspects, 0.5);
+  PartModel model;
+  model.name = options.name;
+  Component comp;
+  const int long_side = std::max(2, options.root_cells);
+  const int rw = aspect <= 1 ? long_side : std::max(2, static_cast<int>(std::lround(long_side / aspect)));
+  const int rh = aspect <= 1 ? std::max(2, static_cast<int>(std::lround(long_side * aspect))) : long_side;
+  comp.root = FeatureMap(rw, rh);
+  for (size_t i = 0; i < nparts; ++i) {
+    Part p;
+    p.name = i < options.part_names.size() ? options.part_names[i] : "part" + std::to_string(i);
+    p.parent = options.parents.empty() ? -1 : options.parents[i];
+    if (p.parent >= static_cast<int>(i)) return InvalidArgument("train-parts: parents: part " + std::to_string(i) + " must come after its parent");
+    p.level_offset = p.parent < 0 ? model.interval : 0;
+    p.filter = FeatureMap(options.part_cells, options.part_cells);
+    comp.parts.push_back(p);
+  }
+  model.components.push_back(comp);
+  const int interval = model.interval;
+
+  // Positives: root and part windows at the pyramid level fitting each box.
+  std::vector<FilterData> filters(1 + nparts);
+  filters[0] = {rw, rh, true, {}, {}};
+  for (size_t i = 0; i < nparts; ++i) filters[1 + i] = {options.part_cells, options.part_cells, false, {}, {}};
+  std::vector<std::vector<Eigen::Vector2d>> offsets(nparts);  // part cell - base cell
+  std::mutex mu;
+  std::vector<char> used(objects.size(), 0);
+  PERCEPT_RETURN_IF_ERROR(ParallelFor(objects.size(), threads, [&](size_t oi, int) {
+    const AnnotatedObject& o = objects[oi];
+    StatusOr<Image> im = ReadImage(o.image_path);
+    if (!im.ok()) {
+      spdlog::warn("train-parts: skipped {}", im.status().message());
+      return Status::Ok();
+    }
+    const FeaturePyramid p = BuildPyramidFor(model, *im, 1);
+    size_t best = 0;
+    double best_err = 1e9;
+    for (size_t l = static_cast<size_t>(interval); l < p.levels.size(); ++l) {
+      const double e = std::abs(std::log(p.levels[l].cell_pixels * rw / o.box.width()));
+      if (e < best_err) {
+        best_err = e;
+        best = l;
+      }
+    }
+    if (best_err > 0.2) return Status::Ok();  // no level within 20% of the box's scale
+    const int rx = CellAt(p, best, o.box.x1, false), ry = CellAt(p, best, o.box.y1, true);
+    Features root;
+    if (!Window(p.levels[best].features, rx, ry, rw, rh, &root)) return Status::Ok();
+    const size_t pl = best - static_cast<size_t>(interval);
+    std::vector<Features> parts(nparts), displaced;
+    std::vector<Eigen::Vector2i> cells(nparts);
+    std::vector<Eigen::Vector2d> offs(nparts);
+    const double half = 0.5 * options.part_cells;
+    std::mt19937 local(static_cast<unsigned>(oi) * 2654435761u + 1u);
+    std::uniform_int_distribution<int> shift(-options.part_cells, options.part_cells);
+    for (size_t i = 0; i < nparts; ++i) {
+      const Part& part = model.components[0].parts[i];
+      cells[i] = {static_cast<int>(std::lround(o.parts[i].x() / p.levels[pl].cell_pixels - 1.0 + p.pad_x - half)),
+                  static_cast<int>(std::lround(o.parts[i].y() / p.levels[pl].cell_pixels - 1.0 + p.pad_y - half))};
+      if (!Window(p.levels[pl].features, cells[i].x(), cells[i].y(), options.part_cells, options.part_cells, &parts[i]))
+        return Status::Ok();
+      Part rest = part;
+      rest.anchor.setZero();
+      const Eigen::Vector2i base = part.parent < 0 ? PartAnchor(rest, rx, ry, p.pad_x, p.pad_y)
+                                                   : PartAnchor(rest, cells[static_cast<size_t>(part.parent)].x(),
+                                                                cells[static_cast<size_t>(part.parent)].y(), p.pad_x, p.pad_y);
+      offs[i] = (cells[i] - base).cast<double>();
+    }
+    std::lock_guard<std::mutex> lock(mu);
+    used[oi] = 1;
+    filters[0].pos.push_back(std::move(root));
+    for (size_t i = 0; i < nparts; ++i) {
+      filters[1 + i].pos.push_back(parts[i]);
+      offsets[i].push_back(offs[i]);
+      // Near misses: the part's window moved by at least half its side.
+      for (int k = 0; k < 3; ++k) {
+        const int dx = shift(local), dy = shift(local);
+        if (std::max(std::abs(dx), std::abs(dy)) * 2 < options.part_cells) continue;
+        Features f;
+        if (Window(p.levels[pl].features, cells[i].x() + dx, cells[i].y() + dy, options.part_cells, options.part_cells, &f))
+          filters[1 + i].neg.push_back(std::move(f));
+      }
+    }
+    return Status::Ok();
+  }));
+  rep.objects = static_cast<int>(std::count(used.begin(), used.end(), 1));
+  rep.skipped = static_cast<int>(objects.size()) - rep.objects;
+  if (rep.objects < 10) return FailedPrecondition("train-parts: fewer than 10 objects fit a pyramid level");
+
+  // Negative pyramids (shrunk), random windows.
+  std::vector<FeaturePyramid> negatives;
+  for (const std::string& path : negative_images) {
+    StatusOr<Image> im = ReadImage(path);
+    if (!im.ok()) {
+      spdlog::warn("train-parts: skipped negative {}", im.status().message());
+      continue;
+    }
+    const double s = std::min(1.0, static_cast<double>(options.max_negative_side) / std::max(im->width, im->height));
+    const Image small = s < 1 ? ResizeImage(*im, std::max(1, static_cast<int>(im->width * s)),
+                                            std::max(1, static_cast<int>(im->height * s)))
+                              : *im;
+    negatives.push_back(BuildPyramidFor(model, small, threads));
+  }
+  rep.negative_images = static_cast<int>(negatives.size());
+  if (negatives.empty()) return InvalidArgument("train-parts: no readable negative image");
+  for (const FeaturePyramid& p : negatives) {
+    for (FilterData& f : filters) {
+      const size_t first = f.root ? static_cast<size_t>(interval) : 0;
+      const size_t last = f.root ? p.levels.size() : p.levels.size() - std::min(p.levels.size(), size_t(interval));
+      if (first >= last) continue;
+      std::uniform_int_distribution<size_t> lev(first, last - 1);
+      for (int k = 0; k < options.random_negatives; ++k) {
+        const FeatureMap& m = p.levels[lev(rng)].features;
+        if (m.width < f.w || m.height < f.h) continue;
+        std::uniform_int_distribution<int> ux(0, m.width - f.w), uy(0, m.height - f.h);
+        Features win;
+        if (Window(m, ux(rng), uy(rng), f.w, f.h, &win)) f.neg.push_back(std::move(win));
+      }
+    }
+  }
+
+  // SVMs with hard-negative rounds, then Platt calibration to log-likelihood ratios.
+  std::vector<Svm> svms(filters.size());
+  for (int round = 0; round <= options.mining_rounds; ++round) {
+    PERCEPT_RETURN_IF_ERROR(ParallelFor(filters.size(), threads, [&](size_t fi, int) {
+      std::mt19937 local(static_cast<unsigned>(fi) * 31u + static_cast<unsigned>(round));
+      svms[fi] = TrainSvm(filters[fi].pos, filters[fi].neg, options.svm_c, &local);
+      return Status::Ok();
+    }));
+    if (round == options.mining_rounds) break;
+    for (const FeaturePyramid& p : negatives) {
+      PERCEPT_RETURN_IF_ERROR(ParallelFor(filters.size(), threads, [&](size_t fi, int) {
+        FilterData& f = filters[fi];
+        const size_t first = f.root ? static_cast<size_t>(interval) : 0;
+        const size_t last = f.root ? p.levels.size() : p.levels.size() - std::min(p.levels.size(), size_t(interval));
+        HardNegatives(p, first, last, svms[fi], f, options.hard_negatives, &f.neg);
+        return Status::Ok();
+      }));
+    }
+  }
+  Component& c = model.components[0];
+  double bias = 0;
+  for (size_t fi = 0; fi < filters.size(); ++fi) {
+    const FilterData& f = filters[fi];
+    std::vector<double> sp, sn;
+    for (const Features& x : f.pos) sp.push_back(svms[fi].Score(x));
+    for (const Features& x : f.neg) sn.push_back(svms[fi].Score(x));
+    const double wrong = static_cast<double>(std::count_if(sp.begin(), sp.end(), [](double s) { return s < 0; }) +
+                                             std::count_if(sn.begin(), sn.end(), [](double s) { return s >= 0; }));
+    rep.training_error.push_back(wrong / static_cast<double>(sp.size() + sn.size()));
+    rep.negatives.push_back(static_cast<int>(sn.size()));
+    const std::array<double, 2> ab = Platt(sp, sn);
+    // log-odds minus the training prior: a log-likelihood ratio.
+    const double prior = std::log(static_cast<double>(sp.size()) / static_cast<double>(sn.size()));
+    FeatureMap& filter = fi == 0 ? c.root : c.parts[fi - 1].filter;
+    for (size_t k = 0; k < filter.data.size(); ++k) filter.data[k] = static_cast<float>(ab[0] * svms[fi].w[k]);
+    bias += ab[0] * svms[fi].b + ab[1] - prior;
+    spdlog::info("train-parts: filter {} ({}x{} cells): {} positives, {} negatives, training error {:.3f}",
+                 fi == 0 ? std::string("root") : c.parts[fi - 1].name, f.w, f.h, sp.size(), sn.size(),
+                 rep.training_error.back());
+  }
+  c.bias = bias;
+  // Springs by maximum likelihood: a Gaussian per axis of the part's offset.
+  for (size_t i = 0; i < nparts; ++i) {
+    Eigen::Vector2d mean(0, 0), var(0, 0);
+    for (const Eigen::Vector2d& o : offsets[i]) mean += o;
+    mean /= static_cast<double>(offsets[i].size());
+    for (const Eigen::Vector2d& o : offsets[i]) var += (o - mean).cwiseAbs2();
+    var = var / static_cast<double>(offsets[i].size()) + Eigen::Vector2d::Constant(1.0 / 12.0);  // + cell quantisation
+    Part& part = c.parts[i];
+    part.anchor = {static_cast<int>(std::lround(mean.x())), static_cast<int>(std::lround(mean.y()))};
+    // t = anchored position - part position = anchor - offset; cost (t - delta)^2 / (2 var), delta = anchor - mean.
+    const Eigen::Vector2d delta = part.anchor.cast<double>() - mean;
+    part.deformation = {1.0 / (2 * var.x()), -delta.x() / var.x(), 1.0 / (2 * var.y()), -delta.y() / var.y()};
+  }
+  // The training objects' scores at their annotation (reported).
+  {
+    std::vector<double> scores;
+    for (size_t k = 0; k < filters[0].pos.size(); ++k) {
+      double s = c.bias;
+      auto dot = [](const FeatureMap& f, const Features& x) {
+        double v = 0;
+        for (size_t j = 0; j < x.size(); ++j) v += double(f.data[j]) * x[j];
+        return v;
+      };
+      s += dot(c.root, filters[0].pos[k]);
+      for (size_t i = 0; i < nparts; ++i) {
+        const Part& part = c.parts[i];
+        const Eigen::Vector2d t = part.anchor.cast<double>() - offsets[i][k];
+        s += dot(part.filter, filters[1 + i].pos[k]) -
+             (part.deformation[0] * t.x() * t.x() + part.deformation[1] * t.x() + part.deformation[2] * t.y() * t.y() +
+              part.deformation[3] * t.y());
+      }
+      scores.push_back(s);
+    }
+    rep.positive_threshold = Percentile(scores, 1.0 - options.threshold_recall);
+    rep.positive_median = Percentile(scores, 0.5);
+  }
+  // False detections on the negative images, best first.
+  {
+    DetectOptions dop;
+    dop.use_model_threshold = false;
+    dop.threshold = rep.positive_threshold - 5.0;
+    std::vector<double> neg;
+    for (const FeaturePyramid& p : negatives)
+      for (const Detection& d : DetectParts(model, p, dop)) neg.push_back(d.score);
+    std::sort(neg.rbegin(), neg.rend());
+    const size_t allowed = static_cast<size_t>(std::ceil(options.false_detections_per_image * negatives.size()));
+    rep.negative_threshold = allowed < neg.size() ? neg[allowed] : rep.positive_threshold - 5.0;
+    model.threshold = std::max(options.min_threshold, rep.negative_threshold);
+    spdlog::info("train-parts: scores of the training objects: median {:.2f}, {:.0f}% above {:.2f}; "
+                 "false detections on the negative images: {:.2f} per image at {:.2f}; threshold {:.2f}",
+                 rep.positive_median, 100 * options.threshold_recall, rep.positive_threshold,
+                 options.false_detections_per_image, rep.negative_threshold, model.threshold);
+  }
+  PERCEPT_RETURN_IF_ERROR(model.Check());
+  if (report) *report = rep;
+  return model;
+}
+
+}  // namespace percept::recognition2d
