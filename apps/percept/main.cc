@@ -426,6 +426,13 @@ int main(int argc, char** argv) {
   detect->add_option("--max-detections", detect_args.max_detections,
                      "per image, best first; 0 = all")
       ->check(CLI::NonNegativeNumber);
+  detect->add_option("--nms", detect_args.nms,
+                     "non-maximum suppression overlap: first (intersection over the weaker box, "
+                     "voc-release's) or union (IoU)")
+      ->check(CLI::IsMember({"first", "union"}));
+  detect->add_option("--nms-overlap", detect_args.nms_overlap,
+                     "drop a detection overlapping a better one by more than this (default 0.5)")
+      ->check(CLI::Range(0.0, 1.0));
   AddGeneratedRunOptions(detect, &detect_args.workspace, &threads);
 
   percept::app::LandmarksArgs landmarks_args;

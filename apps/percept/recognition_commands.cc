@@ -43,7 +43,8 @@ std::string DetectPartsConfigYaml(const DetectPartsArgs& args, std::string* erro
   }
   std::ostringstream det;
   det << "{model: " << Quote(fs::absolute(args.model).string())
-      << ", max_detections: " << args.max_detections
+      << ", max_detections: " << args.max_detections << ", nms: " << args.nms
+      << ", nms_overlap: " << FormatDouble17(args.nms_overlap)
       << ", visualize: " << (args.visualize.empty() ? "false" : "true");
   if (args.has_threshold) det << ", threshold: " << FormatDouble17(args.threshold);
   det << "}";

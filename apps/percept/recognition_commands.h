@@ -23,6 +23,8 @@ struct DetectPartsArgs {
   bool has_threshold = false;
   double threshold = 0;     // with has_threshold: replaces the model's
   int max_detections = 0;
+  std::string nms = "first";  // first | union: what nms_overlap measures
+  double nms_overlap = 0.5;
   std::string workspace;
 };
 

@@ -90,6 +90,30 @@ TEST(PartTraining, FaceStarModelFindsAfwFaces) {
     faces += static_cast<int>(boxes.size());
     for (const Detection& d : DetectParts(*model, *im, dop)) detections.push_back({index, d.box, d.score});
   }
+  // The same with NMS by intersection over union (0.3), which also drops the
+  // larger boxes around a found face that voc-release's overlap keeps.
+  {
+    DetectOptions iou = dop;
+    iou.nms_over_union = true;
+    iou.nms_overlap = 0.3;
+    std::vector<ScoredBox> d2;
+    size_t index = 0;
+    for (const auto& [photo, boxes] : truth_by_photo) {
+      StatusOr<Image> im = ReadImage(afw + "/" + photo + ".jpg");
+      ASSERT_TRUE(im.ok());
+      for (const Detection& d : DetectParts(*model, *im, iou)) d2.push_back({static_cast<int>(index), d.box, d.score});
+      ++index;
+    }
+    std::vector<ScoredBox> kept2;
+    for (const ScoredBox& d : d2)
+      if (d.score >= model->threshold) kept2.push_back(d);
+    int right2 = 0;
+    AveragePrecision(kept2, truth, 0.5, &right2);
+    const double ap_iou = AveragePrecision(d2, truth, 0.5);
+    std::printf("AFW with NMS by IoU 0.3: AP@0.5 %.3f; at the threshold %zu detections, %d right\n", ap_iou,
+                kept2.size(), right2);
+    EXPECT_GT(ap_iou, 0.88);  // measured 0.939
+  }
   int tp = 0;
   const double ap = AveragePrecision(detections, truth, 0.5, &tp);
   int above = 0;
@@ -111,8 +135,8 @@ TEST(PartTraining, FaceStarModelFindsAfwFaces) {
     std::printf("  score >= %.0f: %zu detections, precision %.3f, recall %.3f\n", t, above_t.size(),
                 above_t.empty() ? 1.0 : double(right) / above_t.size(), double(right) / faces);
   }
-  // Measured 2026-12-23: AP 0.871, recall 0.970 at the model's threshold
-  // (precision 0.541 there, unannotated faces counted as false).
+  // Measured 2026-12-23: AP 0.870, recall 0.966 at the model's threshold
+  // (precision 0.540 there, unannotated faces counted as false).
   EXPECT_GT(ap, 0.80);
   EXPECT_GE(tp_kept, static_cast<int>(0.9 * faces));
 }

@@ -10,7 +10,8 @@ namespace percept::recognition2d::internal {
 // The face image in the canonical frame: grey, smoothed, as x and y
 // gradients. `pose` maps canonical to image coordinates.
 
-Canvas MakeCanvas(const cv::Mat& grey, const Similarity& pose, int size, double sigma) {
+void WarpedGradients(const cv::Mat& grey, const Similarity& pose, int size, double sigma, cv::Mat* gx,
+                     cv::Mat* gy) {
   const cv::Matx23d m(pose.a, -pose.b, pose.tx, pose.b, pose.a, pose.ty);
   cv::Mat warped;
   cv::warpAffine(grey, warped, m, cv::Size(size, size), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
@@ -18,9 +19,13 @@ Canvas MakeCanvas(const cv::Mat& grey, const Similarity& pose, int size, double 
   cv::Mat f;
   warped.convertTo(f, CV_32F);
   if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), sigma);
+  cv::Sobel(f, *gx, CV_32F, 1, 0, 1);
+  cv::Sobel(f, *gy, CV_32F, 0, 1, 1);
+}
+
+Canvas MakeCanvas(const cv::Mat& grey, const Similarity& pose, int size, double sigma) {
   Canvas c;
-  cv::Sobel(f, c.gx, CV_32F, 1, 0, 1);
-  cv::Sobel(f, c.gy, CV_32F, 0, 1, 1);
+  WarpedGradients(grey, pose, size, sigma, &c.gx, &c.gy);
   cv::Mat sx, sqx, sy, sqy;
   cv::integral(c.gx, sx, sqx, CV_64F, CV_64F);
   cv::integral(c.gy, sy, sqy, CV_64F, CV_64F);

@@ -24,6 +24,12 @@ struct Canvas {
 
 Canvas MakeCanvas(const cv::Mat& grey, const Similarity& pose, int size, double sigma);
 
+// The face warped into a size x size canonical canvas (`pose` maps canonical
+// to image coordinates), as float, smoothed by a Gaussian of `sigma`
+// canvas pixels (none when 0), with its x and y gradients ([-1 0 1]).
+void WarpedGradients(const cv::Mat& grey, const Similarity& pose, int size, double sigma, cv::Mat* gx,
+                     cv::Mat* gy);
+
 // The zero-mean, unit-norm gradient patch (x then y, side x side each)
 // centred at (u, v); false when it leaves the canvas or is flat.
 bool Patch(const Canvas& c, int u, int v, int side, float* out);

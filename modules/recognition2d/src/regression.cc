@@ -9,22 +9,15 @@
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
+#include "ncc_search.h"
 #include "percept/core/parallel.h"
 
 namespace percept::recognition2d::internal {
 
 OrientationCanvas MakeOrientationCanvas(const cv::Mat& grey, const Similarity& pose, int size,
                                         double sigma, int bins) {
-  const cv::Matx23d m(pose.a, -pose.b, pose.tx, pose.b, pose.a, pose.ty);
-  cv::Mat warped;
-  cv::warpAffine(grey, warped, m, cv::Size(size, size), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
-                 cv::BORDER_REPLICATE);
-  cv::Mat f;
-  warped.convertTo(f, CV_32F);
-  if (sigma > 0) cv::GaussianBlur(f, f, cv::Size(0, 0), sigma);
   cv::Mat gx, gy;
-  cv::Sobel(f, gx, CV_32F, 1, 0, 1);
-  cv::Sobel(f, gy, CV_32F, 0, 1, 1);
+  WarpedGradients(grey, pose, size, sigma, &gx, &gy);
   OrientationCanvas c;
   cv::cartToPolar(gx, gy, c.magnitude, c.orientation);  // radians in [0, 2 pi)
   c.orientation *= bins / (2 * M_PI);

@@ -91,6 +91,7 @@ Status Run(pipeline::StageContext& ctx) {
     opt.threshold = p["threshold"];
   }
   opt.nms_overlap = p["nms_overlap"];
+  opt.nms_over_union = p["nms"] == "union";
   opt.max_detections = static_cast<int>(p["max_detections"]);
   opt.threads = ctx.threads();
   const bool visualize = p["visualize"];
@@ -186,6 +187,10 @@ pipeline::StageDef DetectParts2dStage() {
           .Range(0, 1)
           .Doc("non-maximum suppression: drop a detection whose box lies more than this share "
                "inside a better one (1 = keep all)"),
+      ParamSpec::Enum("nms", "first", {"first", "union"})
+          .Doc("the overlap nms_overlap measures: the intersection over the weaker box's area "
+               "(voc-release), or over the union of the two (IoU; 0.3 suits faces, whose larger "
+               "boxes around a found face the first keeps)"),
       ParamSpec::Int("max_detections", 0).Min(0).Doc("per image, best first; 0 = all"),
       ParamSpec::Bool("visualize", false)
           .Doc("also write visualize/NAME.png: boxes (green), parts (blue), springs (yellow)"),
