@@ -196,6 +196,7 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
       if (o->lambdas.empty()) return InvalidArgument(at + "lambdas: expected at least one value");
     } else if (key == "validation_faces") {
       o->validation_faces = v.as<int>();
+      if (o->validation_faces < 0) return InvalidArgument(at + "validation_faces: expected a count >= 0");
     } else if (key == "regression_stages") {
       o->regression_stages = v.as<int>();
       if (o->regression_stages < 0 || o->regression_stages > 10)
