@@ -544,9 +544,11 @@ int main(int argc, char** argv) {
 
   percept::app::TrainPartsArgs train_parts_args;
   auto* train_parts = app.add_subcommand(
-      "train-parts", "train a face part model (root + 9 landmark-group parts) on NAME.jpg + NAME.pts pairs");
-  train_parts->add_option("--images", train_parts_args.images, "folder of annotated faces")->required();
-  train_parts->add_option("--negatives", train_parts_args.negatives, "folder of images without faces")
+      "train-parts",
+      "train a part model on NAME.jpg + NAME.parts (a box and named part centres), or a face model "
+      "(root + 9 landmark-group parts) on NAME.jpg + NAME.pts (68 points)");
+  train_parts->add_option("--images", train_parts_args.images, "folder of annotated images")->required();
+  train_parts->add_option("--negatives", train_parts_args.negatives, "folder of images without the object")
       ->required();
   train_parts->add_option("--out", train_parts_args.out, "write the model (percept JSON) here")->required();
   train_parts->add_option("--config", train_parts_args.config,

@@ -340,10 +340,19 @@ int RunTrainParts(const TrainPartsArgs& args) {
       return 2;
     }
   }
+  // NAME.parts annotations (any object), else NAME.pts faces.
+  std::vector<std::string> images;
+  for (const auto& e : fs::directory_iterator(args.images, ec)) {
+    const std::string ext = ToLower(e.path().extension().string());
+    if (ext == ".jpg" || ext == ".jpeg" || ext == ".png") images.push_back(e.path().string());
+  }
+  std::sort(images.begin(), images.end());
+  const bool part_files = std::any_of(images.begin(), images.end(), [&](const std::string& im) {
+    return fs::exists(fs::path(im).replace_extension(".parts"), ec);
+  });
   const recognition2d::LandmarkGroups groups = recognition2d::FaceLandmarkGroups();
   recognition2d::PartTrainOptions options;
-  options.name = "face";
-  options.part_names = groups.names;
+  options.name = part_files ? "object" : "face";
   options.threads = args.threads;
   if (!args.config.empty()) {
     if (Status s = ReadPartTrainOptions(args.config, &options); !s.ok()) {
@@ -353,8 +362,29 @@ int RunTrainParts(const TrainPartsArgs& args) {
   }
   size_t skipped = 0;
   std::vector<recognition2d::AnnotatedObject> objects;
-  for (const recognition2d::TrainingFace& f : AnnotatedFaces(args.images, "train-parts", &skipped))
-    objects.push_back(recognition2d::FaceObject(f.image_path, f.shape, groups));
+  if (part_files) {
+    for (const std::string& im : images) {
+      const std::string ann = fs::path(im).replace_extension(".parts").string();
+      if (!fs::exists(ann, ec)) {
+        spdlog::warn("train-parts: {} has no .parts file: skipped", im);
+        ++skipped;
+        continue;
+      }
+      StatusOr<recognition2d::AnnotatedObject> o = recognition2d::ReadPartAnnotation(ann, im, &options.part_names);
+      if (!o.ok()) {
+        spdlog::warn("train-parts: skipped: {}", o.status().message());
+        ++skipped;
+        continue;
+      }
+      objects.push_back(std::move(*o));
+    }
+    std::cout << "train-parts: " << objects.size() << " annotated objects in " << args.images << " (" << skipped
+              << " skipped: missing or malformed .parts)\n";
+  } else {
+    options.part_names = groups.names;
+    for (const recognition2d::TrainingFace& f : AnnotatedFaces(args.images, "train-parts", &skipped))
+      objects.push_back(recognition2d::FaceObject(f.image_path, f.shape, groups));
+  }
   std::vector<std::string> negatives;
   for (const auto& e : fs::directory_iterator(args.negatives, ec)) {
     const std::string ext = ToLower(e.path().extension().string());

@@ -53,7 +53,7 @@ struct TrainLandmarksArgs {
 int RunTrainLandmarks(const TrainLandmarksArgs& args);
 
 struct TrainPartsArgs {
-  std::string images;       // NAME.jpg + NAME.pts pairs (68 points: the face model's parts)
+  std::string images;       // NAME.jpg + NAME.parts (box and named parts), or NAME.pts (68-point faces)
   std::string negatives;    // images without the object
   std::string out;          // the part model (percept JSON)
   std::string config;       // optional YAML of training options

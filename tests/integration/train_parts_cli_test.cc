@@ -1,18 +1,21 @@
-// `percept train-parts` then `percept detect-parts` on a small subset of the
-// shared data (skipped when ../shared/datasets is absent): a face part model
-// from 120 HELEN crops against the Middlebury temple views as negatives finds
-// the annotated faces of AFW photos; bad folders and config keys exit 2.
+// `percept train-parts` then `percept detect-parts`: on synthetic objects
+// annotated by NAME.parts files, and on a small subset of the shared data
+// (skipped when ../shared/datasets is absent): a face part model from 120
+// HELEN crops against the Middlebury temple views as negatives finds the
+// annotated faces of AFW photos; bad folders and config keys exit 2.
 #include <algorithm>
 #include <filesystem>
 #include <fstream>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "integration/run_util.h"
 #include "percept/recognition2d/part_model.h"
 #include "percept/recognition2d/shape.h"
 #include "percept/recognition2d/train_parts.h"
+#include "recognition2d/synthetic_object.h"
 
 namespace percept {
 namespace {
@@ -100,6 +103,64 @@ TEST(TrainPartsCli, TrainsAFaceModelThatDetectPartsUses) {
   }
   // Measured: every annotated face of the three photos is found at the model's threshold.
   EXPECT_GE(found, faces - 1) << found << " of " << faces;
+}
+
+TEST(TrainPartsCli, TrainsFromPartFilesAndFindsNewObjects) {
+  const std::string dir = FreshDir("parts_files");
+  const std::string train = dir + "/train", neg = dir + "/negatives", test = dir + "/test";
+  for (const std::string& d : {train, neg, test}) fs::create_directories(d);
+  std::mt19937 rng(21);
+  recognition2d::Box box;
+  std::vector<Eigen::Vector2d> parts;
+  for (int i = 0; i < 40; ++i) {
+    const std::string stem = train + "/obj" + std::to_string(i);
+    ASSERT_TRUE(cv::imwrite(stem + ".png", recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &parts)));
+    std::ofstream f(stem + ".parts");
+    f << "box " << box.x1 << " " << box.y1 << " " << box.x2 << " " << box.y2 << "\n"
+      << "left_blob " << parts[0].x() << " " << parts[0].y() << "\nright_blob " << parts[1].x() << " "
+      << parts[1].y() << "\n";
+  }
+  {
+    std::ofstream(train + "/obj40.parts") << "box 1 1 0 0\n";  // malformed: skipped and counted
+    ASSERT_TRUE(cv::imwrite(train + "/obj40.png", recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &parts)));
+  }
+  for (int i = 0; i < 6; ++i)
+    ASSERT_TRUE(cv::imwrite(neg + "/n" + std::to_string(i) + ".png",
+                            recognition2d::testing::SyntheticObjectImage(&rng, false, &box, &parts)));
+  std::vector<recognition2d::Box> truth;
+  for (int i = 0; i < 4; ++i) {
+    ASSERT_TRUE(cv::imwrite(test + "/t" + std::to_string(i) + ".png",
+                            recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &parts)));
+    truth.push_back(box);
+  }
+  {
+    std::ofstream(dir + "/train.yaml") << "root_cells: 5\npart_cells: 3\nname: plate\n";
+  }
+  const std::string model = dir + "/plate.json";
+  auto r = RunPercept({"train-parts", "--images", train, "--negatives", neg, "--out", model, "--config",
+                       dir + "/train.yaml", "--threads", "2"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("40 annotated objects"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("1 skipped"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("obj40.parts:1:1: the box needs X2 > X1"), std::string::npos) << r.err;
+  StatusOr<recognition2d::PartModel> m = recognition2d::ReadPartModel(model);
+  ASSERT_TRUE(m.ok()) << m.status().message();
+  EXPECT_EQ(m->name, "plate");
+  ASSERT_EQ(m->components[0].parts.size(), 2u);
+  EXPECT_EQ(m->components[0].parts[1].name, "right_blob");
+  r = RunPercept({"detect-parts", "--model", model, "--images", test, "--out", dir + "/d.json", "--max-detections", "1"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream f(dir + "/d.json");
+  const nlohmann::json j = nlohmann::json::parse(f);
+  int right = 0;
+  for (const auto& im : j["images"]) {
+    const size_t k = static_cast<size_t>(im["name"].get<std::string>()[1] - '0');
+    ASSERT_LT(k, truth.size());
+    if (im["detections"].empty()) continue;
+    const auto& b = im["detections"][0]["box"];
+    if (recognition2d::IoU({b[0], b[1], b[2], b[3]}, truth[k]) >= 0.5) ++right;
+  }
+  EXPECT_EQ(right, 4);
 }
 
 TEST(TrainPartsCli, BadFoldersAndConfigKeysExitTwo) {

@@ -1,14 +1,16 @@
 // Part-model training on synthetic images (an object of two dark blobs on a
-// bright plate, over textured backgrounds), the face annotation helper, and
-// average precision on hand-made rankings.
+// bright plate, over textured backgrounds), part annotation files, the face
+// annotation helper, and average precision on hand-made rankings.
 #include "percept/recognition2d/train_parts.h"
 
 #include <filesystem>
+#include <fstream>
 #include <random>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
+
+#include "recognition2d/synthetic_object.h"
 
 namespace percept::recognition2d {
 namespace {
@@ -28,6 +30,39 @@ TEST(AveragePrecision, IsTheAreaUnderThePrecisionEnvelope) {
   EXPECT_NEAR(AveragePrecision({}, truth), 0.0, 1e-12);
 }
 
+TEST(ReadPartAnnotation, ReadsBoxAndNamedPartsAndNamesErrors) {
+  const std::string dir = (fs::path(::testing::TempDir()) / "part_annotations").string();
+  fs::create_directories(dir);
+  auto write = [&](const std::string& name, const std::string& text) {
+    std::ofstream(dir + "/" + name) << text;
+    return dir + "/" + name;
+  };
+  std::vector<std::string> names;
+  StatusOr<AnnotatedObject> a =
+      ReadPartAnnotation(write("a.parts", "# a plate\nbox 10 20 50 60\nleft 20 35\nright 40 35.5\n"), "a.png", &names);
+  ASSERT_TRUE(a.ok()) << a.status().message();
+  EXPECT_EQ(names, (std::vector<std::string>{"left", "right"}));
+  EXPECT_DOUBLE_EQ(a->box.x2, 50);
+  ASSERT_EQ(a->parts.size(), 2u);
+  EXPECT_DOUBLE_EQ(a->parts[1].y(), 35.5);
+  EXPECT_EQ(a->image_path, "a.png");
+  // Another file must list the same parts in the same order.
+  StatusOr<AnnotatedObject> b = ReadPartAnnotation(write("b.parts", "box 0 0 9 9\nright 1 1\nleft 2 2\n"), "b.png", &names);
+  ASSERT_FALSE(b.ok());
+  EXPECT_NE(b.status().message().find("b.parts:2:1: part 'right': expected 'left'"), std::string::npos)
+      << b.status().message();
+  StatusOr<AnnotatedObject> c = ReadPartAnnotation(write("c.parts", "left 1 1\n"), "c.png", &names);
+  ASSERT_FALSE(c.ok());
+  EXPECT_NE(c.status().message().find("c.parts:1:1: expected \"box X1 Y1 X2 Y2\" first"), std::string::npos)
+      << c.status().message();
+  StatusOr<AnnotatedObject> d = ReadPartAnnotation(write("d.parts", "box 0 0 9 9\nleft 1 1\n"), "d.png", &names);
+  ASSERT_FALSE(d.ok());
+  EXPECT_NE(d.status().message().find("1 parts, the first annotation has 2"), std::string::npos);
+  StatusOr<AnnotatedObject> e = ReadPartAnnotation(write("e.parts", "box 0 0 9 9\nleft 1 x\n"), "e.png", &names);
+  ASSERT_FALSE(e.ok());
+  EXPECT_NE(e.status().message().find("e.parts:2:1: expected \"NAME X Y\""), std::string::npos);
+}
+
 TEST(FaceObject, BoxSpansThePointsAndPartsAreGroupMeans) {
   Eigen::Matrix<double, Eigen::Dynamic, 2> pts(68, 2);
   for (int i = 0; i < 68; ++i) pts.row(i) << 10 + i, 50 - (i % 7);
@@ -42,29 +77,6 @@ TEST(FaceObject, BoxSpansThePointsAndPartsAreGroupMeans) {
   EXPECT_DOUBLE_EQ(o.parts[eye].x(), 10 + (36 + 41) / 2.0);
 }
 
-// A 160 x 160 textured image; with `object`, a bright plate at `box` with two
-// dark blobs (the parts) at a third and two thirds of its width.
-cv::Mat Synthetic(std::mt19937* rng, bool object, Box* box, std::vector<Eigen::Vector2d>* parts) {
-  cv::Mat im(160, 160, CV_8UC3);
-  cv::randu(im, cv::Scalar::all(40), cv::Scalar::all(170));
-  cv::GaussianBlur(im, im, cv::Size(0, 0), 1.5);
-  std::uniform_real_distribution<double> u(0, 1);
-  for (int k = 0; k < 4; ++k)  // clutter: lines
-    cv::line(im, cv::Point(int(160 * u(*rng)), int(160 * u(*rng))), cv::Point(int(160 * u(*rng)), int(160 * u(*rng))),
-             cv::Scalar::all(255 * u(*rng)), 2);
-  if (!object) return im;
-  const double side = 56 + 16 * u(*rng), x = 10 + (150 - side - 10) * u(*rng), y = 10 + (150 - side - 10) * u(*rng);
-  *box = {x, y, x + side, y + side};
-  cv::rectangle(im, cv::Point2d(x, y), cv::Point2d(x + side, y + side), cv::Scalar::all(230), cv::FILLED);
-  parts->clear();
-  for (double f : {1.0 / 3.0, 2.0 / 3.0}) {
-    const Eigen::Vector2d c(x + f * side + 2 * (u(*rng) - 0.5), y + 0.45 * side + 2 * (u(*rng) - 0.5));
-    cv::circle(im, cv::Point2d(c.x(), c.y()), side / 9, cv::Scalar::all(20), cv::FILLED, cv::LINE_AA);
-    parts->push_back(c);
-  }
-  return im;
-}
-
 TEST(TrainPartModel, LearnsASyntheticTwoPartObject) {
   const std::string dir = (fs::path(::testing::TempDir()) / "train_parts_synthetic").string();
   fs::remove_all(dir);
@@ -74,7 +86,7 @@ TEST(TrainPartModel, LearnsASyntheticTwoPartObject) {
   std::vector<std::string> negatives;
   for (int i = 0; i < 40; ++i) {
     AnnotatedObject o;
-    const cv::Mat im = Synthetic(&rng, true, &o.box, &o.parts);
+    const cv::Mat im = testing::SyntheticObjectImage(&rng, true, &o.box, &o.parts);
     o.image_path = dir + "/pos" + std::to_string(i) + ".png";
     ASSERT_TRUE(cv::imwrite(o.image_path, im));
     objects.push_back(o);
@@ -83,7 +95,7 @@ TEST(TrainPartModel, LearnsASyntheticTwoPartObject) {
     negatives.push_back(dir + "/neg" + std::to_string(i) + ".png");
     Box unused;
     std::vector<Eigen::Vector2d> none;
-    ASSERT_TRUE(cv::imwrite(negatives.back(), Synthetic(&rng, false, &unused, &none)));
+    ASSERT_TRUE(cv::imwrite(negatives.back(), testing::SyntheticObjectImage(&rng, false, &unused, &none)));
   }
   PartTrainOptions opt;
   opt.root_cells = 5;
@@ -102,7 +114,7 @@ TEST(TrainPartModel, LearnsASyntheticTwoPartObject) {
     Box truth;
     std::vector<Eigen::Vector2d> parts;
     const std::string path = dir + "/test" + std::to_string(i) + ".png";
-    ASSERT_TRUE(cv::imwrite(path, Synthetic(&rng, true, &truth, &parts)));
+    ASSERT_TRUE(cv::imwrite(path, testing::SyntheticObjectImage(&rng, true, &truth, &parts)));
     StatusOr<Image> im = ReadImage(path);
     ASSERT_TRUE(im.ok());
     DetectOptions dop;

@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <mutex>
 #include <numeric>
 #include <random>
+#include <sstream>
 
 #include <spdlog/spdlog.h>
 
@@ -189,6 +191,55 @@ AnnotatedObject FaceObject(const std::string& image_path, const Eigen::Matrix<do
     for (int i : g) m += points.row(i).transpose();
     o.parts.push_back(m / static_cast<double>(g.size()));
   }
+  return o;
+}
+
+StatusOr<AnnotatedObject> ReadPartAnnotation(const std::string& path, const std::string& image_path,
+                                             std::vector<std::string>* names) {
+  std::ifstream in(path);
+  if (!in) return NotFound(path + ": cannot open the part annotation");
+  AnnotatedObject o;
+  o.image_path = image_path;
+  bool has_box = false;
+  std::vector<std::string> found;
+  std::string line;
+  int line_no = 0;
+  while (std::getline(in, line)) {
+    ++line_no;
+    const size_t first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    const std::string at = path + ":" + std::to_string(line_no) + ":" + std::to_string(first + 1) + ": ";
+    std::istringstream ss(line.substr(first));
+    std::string word;
+    ss >> word;
+    if (!has_box) {
+      double x1, y1, x2, y2;
+      if (word != "box" || !(ss >> x1 >> y1 >> x2 >> y2))
+        return ParseError(at + "expected \"box X1 Y1 X2 Y2\" first");
+      if (!(x2 > x1 && y2 > y1) || !std::isfinite(x1 + y1 + x2 + y2))
+        return ParseError(at + "the box needs X2 > X1 and Y2 > Y1");
+      o.box = {x1, y1, x2, y2};
+      has_box = true;
+      continue;
+    }
+    double x, y;
+    if (word == "box") return ParseError(at + "a second box: one object per file");
+    if (!(ss >> x >> y) || !std::isfinite(x) || !std::isfinite(y))
+      return ParseError(at + "expected \"NAME X Y\" (a part and its centre)");
+    const size_t k = found.size();
+    if (!names->empty() && (k >= names->size() || (*names)[k] != word))
+      return ParseError(at + "part '" + word + "': expected " +
+                        (k < names->size() ? "'" + (*names)[k] + "'" : std::string("no more parts")) +
+                        ", as in the first annotation");
+    found.push_back(word);
+    o.parts.emplace_back(x, y);
+  }
+  if (!has_box) return ParseError(path + ": no \"box X1 Y1 X2 Y2\" line");
+  if (found.empty()) return ParseError(path + ": no part lines after the box");
+  if (!names->empty() && found.size() != names->size())
+    return ParseError(path + ": " + std::to_string(found.size()) + " parts, the first annotation has " +
+                      std::to_string(names->size()));
+  if (names->empty()) *names = found;
   return o;
 }
 

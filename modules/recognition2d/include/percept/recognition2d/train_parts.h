@@ -85,6 +85,15 @@ LandmarkGroups FaceLandmarkGroups();
 AnnotatedObject FaceObject(const std::string& image_path, const Eigen::Matrix<double, Eigen::Dynamic, 2>& points,
                            const LandmarkGroups& groups);
 
+// A part annotation file (`NAME.parts`, one object): a line `box X1 Y1 X2 Y2`
+// (pixels, 0-based, x2 / y2 exclusive), then one line `NAME X Y` per part
+// (its centre); blank lines and lines starting with '#' are skipped. The
+// part names are returned in `names`; when `names` already holds some, the
+// file must list the same parts in the same order. Errors name the file and
+// line:col.
+StatusOr<AnnotatedObject> ReadPartAnnotation(const std::string& path, const std::string& image_path,
+                                             std::vector<std::string>* names);
+
 // Average precision (VOC's area under the interpolated precision/recall
 // curve) of scored boxes against ground-truth boxes per image at the given
 // IoU; each truth matches at most one detection, best scores first.
