@@ -264,10 +264,8 @@ Status ReadPartTrainOptions(const std::string& path, recognition2d::PartTrainOpt
   });
 }
 
-// The images of a folder with a NAME.pts of 68 points beside them; images
-// without one, or with a malformed one, are skipped with a warning.
-std::vector<recognition2d::TrainingFace> AnnotatedFaces(const std::string& dir, const std::string& command,
-                                                         size_t* skipped) {
+// The .jpg, .jpeg and .png files of a folder, sorted.
+std::vector<std::string> ImagesIn(const std::string& dir) {
   std::error_code ec;
   std::vector<std::string> images;
   for (const auto& e : fs::directory_iterator(dir, ec)) {
@@ -275,6 +273,15 @@ std::vector<recognition2d::TrainingFace> AnnotatedFaces(const std::string& dir, 
     if (ext == ".jpg" || ext == ".jpeg" || ext == ".png") images.push_back(e.path().string());
   }
   std::sort(images.begin(), images.end());
+  return images;
+}
+
+// The images of a folder with a NAME.pts of 68 points beside them; images
+// without one, or with a malformed one, are skipped with a warning.
+std::vector<recognition2d::TrainingFace> AnnotatedFaces(const std::string& dir, const std::string& command,
+                                                         size_t* skipped) {
+  std::error_code ec;
+  const std::vector<std::string> images = ImagesIn(dir);
   std::vector<recognition2d::TrainingFace> faces;
   *skipped = 0;
   for (const std::string& im : images) {
@@ -341,12 +348,7 @@ int RunTrainParts(const TrainPartsArgs& args) {
     }
   }
   // NAME.parts annotations (any object), else NAME.pts faces.
-  std::vector<std::string> images;
-  for (const auto& e : fs::directory_iterator(args.images, ec)) {
-    const std::string ext = ToLower(e.path().extension().string());
-    if (ext == ".jpg" || ext == ".jpeg" || ext == ".png") images.push_back(e.path().string());
-  }
-  std::sort(images.begin(), images.end());
+  const std::vector<std::string> images = ImagesIn(args.images);
   const bool part_files = std::any_of(images.begin(), images.end(), [&](const std::string& im) {
     return fs::exists(fs::path(im).replace_extension(".parts"), ec);
   });
@@ -385,12 +387,7 @@ int RunTrainParts(const TrainPartsArgs& args) {
     for (const recognition2d::TrainingFace& f : AnnotatedFaces(args.images, "train-parts", &skipped))
       objects.push_back(recognition2d::FaceObject(f.image_path, f.shape, groups));
   }
-  std::vector<std::string> negatives;
-  for (const auto& e : fs::directory_iterator(args.negatives, ec)) {
-    const std::string ext = ToLower(e.path().extension().string());
-    if (ext == ".jpg" || ext == ".jpeg" || ext == ".png") negatives.push_back(e.path().string());
-  }
-  std::sort(negatives.begin(), negatives.end());
+  const std::vector<std::string> negatives = ImagesIn(args.negatives);
   if (negatives.empty()) {
     std::cerr << "percept train-parts: --negatives " << args.negatives << ": no .jpg or .png images\n";
     return 2;
