@@ -4,14 +4,19 @@
 // HELEN crops against the Middlebury temple views as negatives finds the
 // annotated faces of AFW photos; bad folders and config keys exit 2.
 #include <algorithm>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "integration/run_util.h"
+#include "percept/core/colmap_io.h"
+#include "percept/core/reconstruction.h"
 #include "percept/recognition2d/part_model.h"
 #include "percept/recognition2d/shape.h"
 #include "percept/recognition2d/train_parts.h"
@@ -105,44 +110,51 @@ TEST(TrainPartsCli, TrainsAFaceModelThatDetectPartsUses) {
   EXPECT_GE(found, faces - 1) << found << " of " << faces;
 }
 
-TEST(TrainPartsCli, TrainsFromPartFilesAndFindsNewObjects) {
-  const std::string dir = FreshDir("parts_files");
-  const std::string train = dir + "/train", neg = dir + "/negatives", test = dir + "/test";
-  for (const std::string& d : {train, neg, test}) fs::create_directories(d);
+// Trains the synthetic plate model (40 annotated objects, one malformed
+// annotation, 6 negatives) in `dir`; returns the CLI's result.
+testing::Result TrainPlateModel(const std::string& dir, const std::string& model) {
+  const std::string train = dir + "/train", neg = dir + "/negatives";
+  for (const std::string& d : {train, neg}) fs::create_directories(d);
   std::mt19937 rng(21);
   recognition2d::Box box;
   std::vector<Eigen::Vector2d> parts;
   for (int i = 0; i < 40; ++i) {
     const std::string stem = train + "/obj" + std::to_string(i);
-    ASSERT_TRUE(cv::imwrite(stem + ".png", recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &parts)));
+    cv::imwrite(stem + ".png", recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &parts));
     std::ofstream f(stem + ".parts");
     f << "box " << box.x1 << " " << box.y1 << " " << box.x2 << " " << box.y2 << "\n"
       << "left_blob " << parts[0].x() << " " << parts[0].y() << "\nright_blob " << parts[1].x() << " "
       << parts[1].y() << "\n";
   }
-  {
-    std::ofstream(train + "/obj40.parts") << "box 1 1 0 0\n";  // malformed: skipped and counted
-    ASSERT_TRUE(cv::imwrite(train + "/obj40.png", recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &parts)));
-  }
+  std::ofstream(train + "/obj40.parts") << "box 1 1 0 0\n";  // malformed: skipped and counted
+  cv::imwrite(train + "/obj40.png", recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &parts));
   for (int i = 0; i < 6; ++i)
-    ASSERT_TRUE(cv::imwrite(neg + "/n" + std::to_string(i) + ".png",
-                            recognition2d::testing::SyntheticObjectImage(&rng, false, &box, &parts)));
+    cv::imwrite(neg + "/n" + std::to_string(i) + ".png",
+                recognition2d::testing::SyntheticObjectImage(&rng, false, &box, &parts));
+  std::ofstream(dir + "/train.yaml") << "root_cells: 5\npart_cells: 3\nname: plate\n";
+  return RunPercept({"train-parts", "--images", train, "--negatives", neg, "--out", model, "--config",
+                     dir + "/train.yaml", "--threads", "2"});
+}
+
+TEST(TrainPartsCli, TrainsFromPartFilesAndFindsNewObjects) {
+  const std::string dir = FreshDir("parts_files");
+  const std::string test = dir + "/test";
+  fs::create_directories(test);
+  const std::string model = dir + "/plate.json";
+  auto r = TrainPlateModel(dir, model);
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("40 annotated objects"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("1 skipped"), std::string::npos) << r.out;
+  EXPECT_NE(r.err.find("obj40.parts:1:1: the box needs X2 > X1"), std::string::npos) << r.err;
+  std::mt19937 rng(22);
+  recognition2d::Box box;
+  std::vector<Eigen::Vector2d> parts;
   std::vector<recognition2d::Box> truth;
   for (int i = 0; i < 4; ++i) {
     ASSERT_TRUE(cv::imwrite(test + "/t" + std::to_string(i) + ".png",
                             recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &parts)));
     truth.push_back(box);
   }
-  {
-    std::ofstream(dir + "/train.yaml") << "root_cells: 5\npart_cells: 3\nname: plate\n";
-  }
-  const std::string model = dir + "/plate.json";
-  auto r = RunPercept({"train-parts", "--images", train, "--negatives", neg, "--out", model, "--config",
-                       dir + "/train.yaml", "--threads", "2"});
-  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
-  EXPECT_NE(r.out.find("40 annotated objects"), std::string::npos) << r.out;
-  EXPECT_NE(r.out.find("1 skipped"), std::string::npos) << r.out;
-  EXPECT_NE(r.err.find("obj40.parts:1:1: the box needs X2 > X1"), std::string::npos) << r.err;
   StatusOr<recognition2d::PartModel> m = recognition2d::ReadPartModel(model);
   ASSERT_TRUE(m.ok()) << m.status().message();
   EXPECT_EQ(m->name, "plate");
@@ -161,6 +173,92 @@ TEST(TrainPartsCli, TrainsFromPartFilesAndFindsNewObjects) {
     if (recognition2d::IoU({b[0], b[1], b[2], b[3]}, truth[k]) >= 0.5) ++right;
   }
   EXPECT_EQ(right, 4);
+}
+
+// Three views of the plate on the world plane z = 0 (rendered by the
+// plane's homography), with their cameras as a COLMAP model: detect_parts_2d
+// lifts the blobs into 3D where they lie on the plane.
+TEST(TrainPartsCli, LiftsPartsIntoThreeDWithAReconstruction) {
+  const std::string dir = FreshDir("lift");
+  const std::string model = dir + "/plate.json";
+  auto r = TrainPlateModel(dir, model);
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::mt19937 rng(5);
+  recognition2d::Box box;
+  std::vector<Eigen::Vector2d> blobs;
+  const cv::Mat texture = recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &blobs);
+  const double s = 0.005;  // metres per texture pixel: texture pixel (u, v) is world (s u, s v, 0)
+  const std::string views = dir + "/views", sparse = dir + "/sparse";
+  fs::create_directories(views);
+  fs::create_directories(sparse);
+  Reconstruction rec;
+  Camera cam;
+  cam.id = CameraId(1);
+  cam.model = CameraModelId::kPinhole;
+  cam.width = 320;
+  cam.height = 320;
+  cam.params = {400, 400, 160, 160};
+  rec.cameras().Insert(cam.id, cam);
+  const Eigen::Vector3d target(s * 80, s * 80, 0);
+  const double xs[] = {-0.35, 0.0, 0.3};
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Vector3d centre = target + Eigen::Vector3d(xs[i], 0.1 * (i - 1), -1.0);
+    const Eigen::Vector3d z = (target - centre).normalized();
+    const Eigen::Vector3d x = Eigen::Vector3d::UnitY().cross(z).normalized();
+    const Eigen::Vector3d y = z.cross(x);
+    Eigen::Matrix3d rot;  // rows: camera axes in world coordinates
+    rot.row(0) = x.transpose();
+    rot.row(1) = y.transpose();
+    rot.row(2) = z.transpose();
+    Image im;
+    im.id = ImageId(static_cast<uint32_t>(i + 1));
+    im.camera_id = cam.id;
+    im.name = "v" + std::to_string(i) + ".png";
+    im.cam_from_world = Rigid3(Eigen::Quaterniond(rot), -(rot * centre));
+    rec.images().Insert(im.id, im);
+    // Texture (OpenCV pixel centres) -> image (COLMAP centres minus 0.5).
+    Eigen::Matrix3d k;
+    k << 400, 0, 160, 0, 400, 160, 0, 0, 1;
+    Eigen::Matrix3d rt;
+    rt.col(0) = rot.col(0) * s;
+    rt.col(1) = rot.col(1) * s;
+    rt.col(2) = im.cam_from_world.translation;
+    Eigen::Matrix3d shift = Eigen::Matrix3d::Identity();
+    shift(0, 2) = shift(1, 2) = -0.5;
+    const Eigen::Matrix3d h = shift * k * rt;
+    cv::Mat hm(3, 3, CV_64F);
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) hm.at<double>(a, b) = h(a, b);
+    cv::Mat out;
+    cv::warpPerspective(texture, out, hm, cv::Size(320, 320), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
+                        cv::Scalar::all(100));
+    ASSERT_TRUE(cv::imwrite(views + "/" + im.name, out));
+  }
+  ASSERT_TRUE(WriteColmapModel(rec, sparse, ColmapFormat::kBinary).ok());
+  const std::string config = dir + "/lift.yaml";
+  std::ofstream(config) << "version: 1\nworkspace: " << dir << "/ws\nstages:\n"
+                        << "  - import_model: {path: " << sparse << "}\n"
+                        << "  - import_images: {path: " << views << "}\n"
+                        << "  - detect_parts_2d: {model: " << model << ", max_detections: 1}\n";
+  r = RunPercept({"run", config});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  std::ifstream f(dir + "/ws/detect_parts_2d/detections.json");
+  ASSERT_TRUE(f.good());
+  const nlohmann::json j = nlohmann::json::parse(f);
+  ASSERT_TRUE(j.contains("parts_3d")) << j.dump(1);
+  std::map<std::string, Eigen::Vector3d> lifted;
+  for (const auto& p : j["parts_3d"])
+    lifted[p["part"].get<std::string>()] =
+        Eigen::Vector3d(p["xyz"][0].get<double>(), p["xyz"][1].get<double>(), p["xyz"][2].get<double>());
+  ASSERT_TRUE(lifted.count("left_blob") && lifted.count("right_blob")) << j["parts_3d"].dump(1);
+  for (int b = 0; b < 2; ++b) {
+    const Eigen::Vector3d truth(s * blobs[static_cast<size_t>(b)].x(), s * blobs[static_cast<size_t>(b)].y(), 0);
+    const Eigen::Vector3d got = lifted[b == 0 ? "left_blob" : "right_blob"];
+    std::printf("blob %d: lifted %.4f %.4f %.4f, truth %.4f %.4f 0, error %.1f mm\n", b, got.x(), got.y(), got.z(),
+                truth.x(), truth.y(), 1000 * (got - truth).norm());
+    // Part boxes sit on the cells of the part level, about 30 mm on the plane here.
+    EXPECT_LT((got - truth).norm(), 0.02);
+  }
 }
 
 TEST(TrainPartsCli, BadFoldersAndConfigKeysExitTwo) {

@@ -1,9 +1,13 @@
 // detect_parts_2d: images + a part model -> detections.json (boxes, part
 // placements, scores per image) and, with `visualize`, one PNG per image with
 // the root box, the part boxes and the springs (parent centre to part centre).
+// With a reconstruction, the best detection of every registered image is
+// lifted into 3D: the centres of its root and parts, seen in several views,
+// are triangulated (`parts_3d` in detections.json).
 #include <cmath>
 #include <filesystem>
 #include <limits>
+#include <optional>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -11,7 +15,9 @@
 #include <spdlog/spdlog.h>
 
 #include "percept/core/atomic_file.h"
+#include "percept/core/colmap_io.h"
 #include "percept/core/progress.h"
+#include "percept/geometry/triangulation.h"
 #include "percept/recognition2d/detect.h"
 #include "percept/recognition2d/part_model.h"
 #include "percept/recognition2d/sample.h"
@@ -27,6 +33,54 @@ using recognition2d::Box;
 using recognition2d::Detection;
 
 json BoxJson(const Box& b) { return {b.x1, b.y1, b.x2, b.y2}; }
+
+Eigen::Vector2d Centre(const Box& b) { return {0.5 * (b.x1 + b.x2), 0.5 * (b.y1 + b.y2)}; }
+
+// The best detection of one registered view.
+struct LiftView {
+  const Camera* camera = nullptr;
+  Rigid3 cam_from_world;
+  const Detection* detection = nullptr;
+};
+
+// Per component seen in two or more views: the root's and every part's box
+// centres triangulated robustly. Boxes and cameras share COLMAP's pixel
+// convention (the top-left pixel's centre is (0.5, 0.5)).
+json LiftToThreeD(const recognition2d::PartModel& model, const std::vector<LiftView>& views, double max_error_px,
+                  uint64_t seed, size_t* lifted) {
+  json out = json::array();
+  for (size_t c = 0; c < model.components.size(); ++c) {
+    std::vector<const LiftView*> seen;
+    for (const LiftView& v : views)
+      if (v.detection->component == static_cast<int>(c)) seen.push_back(&v);
+    if (seen.size() < 2) continue;
+    const recognition2d::Component& comp = model.components[c];
+    for (int k = -1; k < static_cast<int>(comp.parts.size()); ++k) {
+      std::vector<const Camera*> cameras;
+      std::vector<Rigid3> poses;
+      std::vector<Eigen::Vector2d> pixels;
+      for (const LiftView* v : seen) {
+        const Box& b = k < 0 ? v->detection->box : v->detection->parts[static_cast<size_t>(k)].box;
+        cameras.push_back(v->camera);
+        poses.push_back(v->cam_from_world);
+        pixels.push_back(Centre(b));
+      }
+      geometry::TriangulationOptions topt;
+      topt.max_error_px = max_error_px;
+      topt.seed = seed;
+      const geometry::TriangulationResult t = geometry::TriangulateTrack(cameras, poses, pixels, topt);
+      if (!t.success) continue;
+      ++*lifted;
+      out.push_back({{"component", c},
+                     {"part", k < 0 ? std::string("root") : comp.parts[static_cast<size_t>(k)].name},
+                     {"xyz", {t.point.x(), t.point.y(), t.point.z()}},
+                     {"views", seen.size()},
+                     {"inliers", std::count(t.inlier_mask.begin(), t.inlier_mask.end(), true)},
+                     {"max_angle_deg", t.max_angle_deg}});
+    }
+  }
+  return out;
+}
 
 // Detections (or sampled hypotheses) as JSON: box, score, component, parts.
 json DetectionsJson(const recognition2d::PartModel& model, const std::vector<Detection>& dets) {
@@ -82,6 +136,15 @@ Status WriteVisualization(const std::string& image_path, const std::string& out_
 Status Run(pipeline::StageContext& ctx) {
   const json& p = ctx.params();
   PERCEPT_ASSIGN_OR_RETURN(ImageList list, ReadImageList(ctx.InputPath("images")));
+  std::optional<Reconstruction> reconstruction;
+  if (ctx.Input("reconstruction") != nullptr) {
+    PERCEPT_ASSIGN_OR_RETURN(Reconstruction r,
+                             ReadColmapModel(ctx.InputPath("reconstruction"), ColmapFormat::kBinary));
+    reconstruction = std::move(r);
+  }
+  // Kept for the lifting: every image's detections, and its registered view.
+  std::vector<std::vector<Detection>> kept;
+  std::vector<LiftView> lift_views;
   const std::string model_path = p["model"];
   PERCEPT_ASSIGN_OR_RETURN(recognition2d::PartModel model,
                            recognition2d::ReadAnyPartModel(model_path));
@@ -139,6 +202,14 @@ Status Run(pipeline::StageContext& ctx) {
     }
     ji["detections"] = DetectionsJson(model, dets);
     for (const Detection& d : dets) best_score = std::max(best_score, d.score);
+    if (reconstruction && !dets.empty()) {
+      const Image* registered = reconstruction->FindImageByName(info.name);
+      const Camera* camera = registered ? reconstruction->cameras().Find(registered->camera_id) : nullptr;
+      if (camera != nullptr) {
+        kept.push_back(dets);
+        lift_views.push_back({camera, registered->cam_from_world, nullptr});
+      }
+    }
     total += dets.size();
     images.push_back(std::move(ji));
     if (visualize) {
@@ -156,6 +227,15 @@ Status Run(pipeline::StageContext& ctx) {
               {"box_convention", "[x1, y1, x2, y2] in pixels, x2 and y2 exclusive, origin at the "
                                  "top-left corner of the top-left pixel"},
               {"images", std::move(images)}};
+  size_t lifted = 0;
+  if (reconstruction) {
+    for (size_t i = 0; i < lift_views.size(); ++i) lift_views[i].detection = &kept[i].front();
+    out["parts_3d"] = LiftToThreeD(model, lift_views, p["lift_max_error_px"], ctx.seed(), &lifted);
+    out["parts_3d_convention"] = "world coordinates of the reconstruction; each from the best detection of "
+                                 "every registered image, triangulated robustly (inliers within lift_max_error_px)";
+    spdlog::info("detect_parts_2d: {} of the model's root and parts lifted into 3D from {} registered views",
+                 lifted, lift_views.size());
+  }
   PERCEPT_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir() + "/detections.json", out.dump(2) + "\n"));
   ctx.AddOutput("detections", "detections.json");
   ctx.AddOutput("visualization", "visualize");
@@ -163,6 +243,7 @@ Status Run(pipeline::StageContext& ctx) {
                    {"detections", total},
                    {"too_small", too_small}};
   if (total > 0) ctx.metrics()["best_score"] = best_score;
+  if (reconstruction) ctx.metrics()["parts_3d"] = lifted;
   spdlog::info("detect_parts_2d: {} detections in {} images ({} too small for the model)", total,
                list.images.size(), too_small);
   return Status::Ok();
@@ -174,7 +255,7 @@ pipeline::StageDef DetectParts2dStage() {
   pipeline::StageDef def;
   def.type = "detect_parts_2d";
   def.module = "recognition2d";
-  def.version = 2;
+  def.version = 3;
   def.summary = "Detects objects as parts on springs (deformable part models) in the images";
   def.params = {
       ParamSpec::Path("model", pipeline::PathKind::kExistingFile)
@@ -192,6 +273,10 @@ pipeline::StageDef DetectParts2dStage() {
                "(voc-release), or over the union of the two (IoU; 0.3 suits faces, whose larger "
                "boxes around a found face the first keeps)"),
       ParamSpec::Int("max_detections", 0).Min(0).Doc("per image, best first; 0 = all"),
+      ParamSpec::Double("lift_max_error_px", 8.0)
+          .Range(0.1, 1000)
+          .Doc("with a reconstruction: a view's part centre is an inlier of the 3D point within "
+               "this reprojection error (pixels)"),
       ParamSpec::Bool("visualize", false)
           .Doc("also write visualize/NAME.png: boxes (green), parts (blue), springs (yellow)"),
       ParamSpec::Int("sample_hypotheses", 0)
@@ -203,7 +288,8 @@ pipeline::StageDef DetectParts2dStage() {
           .Range(1e-6, 1e6)
           .Doc("inverse temperature of the sampled posterior: larger = closer to the best detection"),
   };
-  def.inputs = {{"images", true, "the images to search"}};
+  def.inputs = {{"images", true, "the images to search"},
+                {"reconstruction", false, "lift the best detection of the registered images into 3D"}};
   def.outputs = {{"detections", "detections.json: per image, boxes, scores and part boxes"},
                  {"visualization", "visualize/: the drawn PNGs (empty unless visualize: true)"}};
   def.run = Run;
