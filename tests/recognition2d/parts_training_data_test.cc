@@ -112,7 +112,7 @@ TEST(PartTraining, FaceStarModelFindsAfwFaces) {
     const double ap_iou = AveragePrecision(d2, truth, 0.5);
     std::printf("AFW with NMS by IoU 0.3: AP@0.5 %.3f; at the threshold %zu detections, %d right\n", ap_iou,
                 kept2.size(), right2);
-    EXPECT_GT(ap_iou, 0.88);  // measured 0.939
+    EXPECT_GT(ap_iou, 0.88);  // measured 0.938
   }
   int tp = 0;
   const double ap = AveragePrecision(detections, truth, 0.5, &tp);
@@ -135,7 +135,7 @@ TEST(PartTraining, FaceStarModelFindsAfwFaces) {
     std::printf("  score >= %.0f: %zu detections, precision %.3f, recall %.3f\n", t, above_t.size(),
                 above_t.empty() ? 1.0 : double(right) / above_t.size(), double(right) / faces);
   }
-  // Measured 2026-12-23: AP 0.870, recall 0.966 at the model's threshold
+  // Measured 2026-12-23: AP 0.871, recall 0.966 at the model's threshold
   // (precision 0.540 there, unannotated faces counted as false).
   EXPECT_GT(ap, 0.80);
   EXPECT_GE(tp_kept, static_cast<int>(0.9 * faces));

@@ -18,6 +18,7 @@
 #include "opencv_image.h"
 #include "regression.h"
 #include "percept/core/parallel.h"
+#include "percept/core/statistics.h"
 
 namespace percept::recognition2d {
 
@@ -278,12 +279,6 @@ double Median(std::vector<double> v) {
   if (v.empty()) return 0;
   std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
   return v[v.size() / 2];
-}
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5))];
 }
 
 // Tree over the level's points: edges chosen by Prim's algorithm on the

@@ -222,8 +222,7 @@ StatusOr<std::vector<Detection>> SamplePosterior(const PartModel& model, const F
       for (int qy = 0; qy < r.rows(); ++qy) {
         for (int qx = 0; qx < r.cols(); ++qx) {
           const double tx = a.x() - qx, ty = a.y() - qy;
-          const double v = beta * (r(qy, qx) - (part.deformation[0] * tx * tx + part.deformation[1] * tx +
-                                                 part.deformation[2] * ty * ty + part.deformation[3] * ty));
+          const double v = beta * (r(qy, qx) - part.DeformationCost(tx, ty));
           lw[static_cast<size_t>(qy * r.cols() + qx)] = v;
           ltop = std::max(ltop, v);
         }
@@ -235,8 +234,7 @@ StatusOr<std::vector<Detection>> SamplePosterior(const PartModel& model, const F
       PartPlacement pp;
       pp.box = PyramidCellBox(pyramid, cell.level - part.level_offset, qx, qy, part.filter.width, part.filter.height);
       const double tx = a.x() - qx, ty = a.y() - qy;
-      pp.score = r(qy, qx) - (part.deformation[0] * tx * tx + part.deformation[1] * tx +
-                              part.deformation[2] * ty * ty + part.deformation[3] * ty);
+      pp.score = r(qy, qx) - part.DeformationCost(tx, ty);
       d.parts.push_back(pp);
     }
     out.push_back(std::move(d));

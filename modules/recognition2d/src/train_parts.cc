@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
-#include <mutex>
 #include <numeric>
 #include <random>
 #include <sstream>
@@ -11,6 +10,7 @@
 #include <spdlog/spdlog.h>
 
 #include "percept/core/parallel.h"
+#include "percept/core/statistics.h"
 #include "percept/recognition2d/image.h"
 
 namespace percept::recognition2d {
@@ -126,6 +126,14 @@ struct FilterData {
   std::vector<Features> pos, neg;
 };
 
+// The levels [first, last) a filter is placed on: a root on the levels with
+// an octave of part levels below, a part on those part levels.
+std::pair<size_t, size_t> FilterLevels(const FilterData& f, const FeaturePyramid& p, int interval) {
+  const size_t n = p.levels.size(), octave = static_cast<size_t>(interval);
+  if (f.root) return {octave, n};
+  return {0, n - std::min(n, octave)};
+}
+
 // Up to `k` windows of one filter with the highest scores above -1 (margin
 // violators) on the levels [first, last) of a negative pyramid.
 void HardNegatives(const FeaturePyramid& p, size_t first, size_t last, const Svm& svm, const FilterData& f,
@@ -156,12 +164,6 @@ void HardNegatives(const FeaturePyramid& p, size_t first, size_t last, const Svm
       ++taken;
     }
   }
-}
-
-double Percentile(std::vector<double> v, double q) {
-  if (v.empty()) return 0;
-  std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5))];
 }
 
 }  // namespace
@@ -331,9 +333,16 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
   std::vector<FilterData> filters(1 + nparts);
   filters[0] = {rw, rh, true, {}, {}};
   for (size_t i = 0; i < nparts; ++i) filters[1 + i] = {options.part_cells, options.part_cells, false, {}, {}};
-  std::vector<std::vector<Eigen::Vector2d>> offsets(nparts);  // part cell - base cell
-  std::mutex mu;
-  std::vector<char> used(objects.size(), 0);
+  // Per object, filled in parallel and gathered in object order (the
+  // training does not depend on thread timing).
+  struct Positive {
+    bool used = false;
+    Features root;
+    std::vector<Features> parts;
+    std::vector<std::vector<Features>> near_misses;  // per part
+    std::vector<Eigen::Vector2d> offsets;            // per part: part cell - base cell
+  };
+  std::vector<Positive> positives(objects.size());
   PERCEPT_RETURN_IF_ERROR(ParallelFor(objects.size(), threads, [&](size_t oi, int) {
     const AnnotatedObject& o = objects[oi];
     StatusOr<Image> im = ReadImage(o.image_path);
@@ -356,9 +365,11 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
     Features root;
     if (!Window(p.levels[best].features, rx, ry, rw, rh, &root)) return Status::Ok();
     const size_t pl = best - static_cast<size_t>(interval);
-    std::vector<Features> parts(nparts), displaced;
+    Positive q;
+    q.parts.resize(nparts);
+    q.near_misses.resize(nparts);
+    q.offsets.resize(nparts);
     std::vector<Eigen::Vector2i> cells(nparts);
-    std::vector<Eigen::Vector2d> offs(nparts);
     const double half = 0.5 * options.part_cells;
     std::mt19937 local(static_cast<unsigned>(oi) * 2654435761u + 1u);
     std::uniform_int_distribution<int> shift(-options.part_cells, options.part_cells);
@@ -366,33 +377,41 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
       const Part& part = model.components[0].parts[i];
       cells[i] = {static_cast<int>(std::lround(o.parts[i].x() / p.levels[pl].cell_pixels - 1.0 + p.pad_x - half)),
                   static_cast<int>(std::lround(o.parts[i].y() / p.levels[pl].cell_pixels - 1.0 + p.pad_y - half))};
-      if (!Window(p.levels[pl].features, cells[i].x(), cells[i].y(), options.part_cells, options.part_cells, &parts[i]))
+      if (!Window(p.levels[pl].features, cells[i].x(), cells[i].y(), options.part_cells, options.part_cells, &q.parts[i]))
         return Status::Ok();
       Part rest = part;
       rest.anchor.setZero();
       const Eigen::Vector2i base = part.parent < 0 ? PartAnchor(rest, rx, ry, p.pad_x, p.pad_y)
                                                    : PartAnchor(rest, cells[static_cast<size_t>(part.parent)].x(),
                                                                 cells[static_cast<size_t>(part.parent)].y(), p.pad_x, p.pad_y);
-      offs[i] = (cells[i] - base).cast<double>();
+      q.offsets[i] = (cells[i] - base).cast<double>();
     }
-    std::lock_guard<std::mutex> lock(mu);
-    used[oi] = 1;
-    filters[0].pos.push_back(std::move(root));
+    q.used = true;
+    q.root = std::move(root);
     for (size_t i = 0; i < nparts; ++i) {
-      filters[1 + i].pos.push_back(parts[i]);
-      offsets[i].push_back(offs[i]);
       // Near misses: the part's window moved by at least half its side.
       for (int k = 0; k < 3; ++k) {
         const int dx = shift(local), dy = shift(local);
         if (std::max(std::abs(dx), std::abs(dy)) * 2 < options.part_cells) continue;
         Features f;
         if (Window(p.levels[pl].features, cells[i].x() + dx, cells[i].y() + dy, options.part_cells, options.part_cells, &f))
-          filters[1 + i].neg.push_back(std::move(f));
+          q.near_misses[i].push_back(std::move(f));
       }
     }
+    positives[oi] = std::move(q);
     return Status::Ok();
   }));
-  rep.objects = static_cast<int>(std::count(used.begin(), used.end(), 1));
+  std::vector<std::vector<Eigen::Vector2d>> offsets(nparts);  // per part, per used object
+  for (Positive& q : positives) {
+    if (!q.used) continue;
+    ++rep.objects;
+    filters[0].pos.push_back(std::move(q.root));
+    for (size_t i = 0; i < nparts; ++i) {
+      filters[1 + i].pos.push_back(std::move(q.parts[i]));
+      offsets[i].push_back(q.offsets[i]);
+      for (Features& f : q.near_misses[i]) filters[1 + i].neg.push_back(std::move(f));
+    }
+  }
   rep.skipped = static_cast<int>(objects.size()) - rep.objects;
   if (rep.objects < 10) return FailedPrecondition("train-parts: fewer than 10 objects fit a pyramid level");
 
@@ -414,8 +433,7 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
   if (negatives.empty()) return InvalidArgument("train-parts: no readable negative image");
   for (const FeaturePyramid& p : negatives) {
     for (FilterData& f : filters) {
-      const size_t first = f.root ? static_cast<size_t>(interval) : 0;
-      const size_t last = f.root ? p.levels.size() : p.levels.size() - std::min(p.levels.size(), size_t(interval));
+      const auto [first, last] = FilterLevels(f, p, interval);
       if (first >= last) continue;
       std::uniform_int_distribution<size_t> lev(first, last - 1);
       for (int k = 0; k < options.random_negatives; ++k) {
@@ -440,8 +458,7 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
     for (const FeaturePyramid& p : negatives) {
       PERCEPT_RETURN_IF_ERROR(ParallelFor(filters.size(), threads, [&](size_t fi, int) {
         FilterData& f = filters[fi];
-        const size_t first = f.root ? static_cast<size_t>(interval) : 0;
-        const size_t last = f.root ? p.levels.size() : p.levels.size() - std::min(p.levels.size(), size_t(interval));
+        const auto [first, last] = FilterLevels(f, p, interval);
         HardNegatives(p, first, last, svms[fi], f, options.hard_negatives, &f.neg);
         return Status::Ok();
       }));
@@ -496,9 +513,7 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
       for (size_t i = 0; i < nparts; ++i) {
         const Part& part = c.parts[i];
         const Eigen::Vector2d t = part.anchor.cast<double>() - offsets[i][k];
-        s += dot(part.filter, filters[1 + i].pos[k]) -
-             (part.deformation[0] * t.x() * t.x() + part.deformation[1] * t.x() + part.deformation[2] * t.y() * t.y() +
-              part.deformation[3] * t.y());
+        s += dot(part.filter, filters[1 + i].pos[k]) - part.DeformationCost(t.x(), t.y());
       }
       scores.push_back(s);
     }

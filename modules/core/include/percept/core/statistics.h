@@ -9,4 +9,8 @@ namespace percept {
 // even count; 0 for no values. Takes a copy (partially reordered inside).
 double Median(std::vector<double> values);
 
+// The q-quantile (q in [0, 1]) by nearest rank: the sorted value at index
+// round(q (n - 1)); 0 for no values. Takes a copy.
+double Percentile(std::vector<double> values, double q);
+
 }  // namespace percept

@@ -34,6 +34,10 @@ struct Part {
   // `interval` = twice the resolution.
   int level_offset = 0;
   std::array<double, 4> deformation{{0.1, 0.0, 0.1, 0.0}};  // ax, bx, ay, by; ax, ay > 0
+  // def(t) = ax tx^2 + bx tx + ay ty^2 + by ty, t = anchored position minus part position.
+  double DeformationCost(double tx, double ty) const {
+    return deformation[0] * tx * tx + deformation[1] * tx + deformation[2] * ty * ty + deformation[3] * ty;
+  }
 };
 
 // A filter over PCA-projected features: width x height cells of `dims`
