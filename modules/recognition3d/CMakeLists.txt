@@ -1,12 +1,12 @@
 # percept_recognition3d: CAD models in scans. Keypoints (uniform, ISS, LSP
-# ours; Harris 3D through PCL), local descriptors (SHOT and FPFH through
-# PCL, our spin images), descriptor matching (FLANN), correspondence grouping
+# ours; Harris 3D through PCL), local descriptors (our SHOT, src/shot.cc;
+# FPFH through PCL, our spin images), descriptor matching (FLANN), correspondence grouping
 # (geometric consistency, Hough voting), pose estimation (Umeyama in our
 # RANSAC, then the cloud module's ICP), hypothesis verification, the global
 # strategy (our rendered views; VFH through PCL, our ESF), and a synthetic
 # scene generator with exact truth. PCL and FLANN stay in src/: the public
 # headers expose Eigen, percept and std types only. Each PCL family has one
-# unit: pcl_descriptors.cc (SHOT, FPFH; ~20 s, ~1 GB), pcl_global_descriptors.cc
+# unit: pcl_descriptors.cc (PCL's SHOT for comparison, FPFH; ~20 s, ~1 GB), pcl_global_descriptors.cc
 # (VFH), pcl_keypoints.cc (Harris 3D).
 file(GLOB RECOGNITION3D_SOURCES CONFIGURE_DEPENDS src/*.cc)
 percept_module(recognition3d

@@ -281,6 +281,60 @@ INSTANTIATE_TEST_SUITE_P(Types, Invariance,
                                            DescriptorType::kShapeContext),
                          [](const auto& info) { return std::string(DescriptorTypeName(info.param)); });
 
+// Our SHOT is the descriptor of PCL's SHOTEstimation: on a curved surface
+// and on a noisy scan of a box object (corners, edges, flat faces), the
+// frames and histograms agree within float rounding.
+TEST(Descriptors, OurShotIsPclsShot) {
+  PointSet noisy = cloud::SampleMesh(ObjectMesh(), 20000, 8);
+  {
+    std::mt19937_64 rng(9);
+    std::normal_distribution<double> g(0, 0.0005);
+    for (Eigen::Index i = 0; i < noisy.positions.cols(); ++i) {
+      noisy.positions.col(i) += Eigen::Vector3d(g(rng), g(rng), g(rng));
+    }
+    cloud::NormalOptions no;
+    no.k = 10;
+    ASSERT_TRUE(cloud::EstimateNormals(&noisy, no).ok());
+  }
+  for (const PointSet& points : {Ellipsoid(20000, 6), noisy}) {
+    KeypointOptions ko;
+    ko.radius = 0.01;
+    auto kp = DetectKeypoints(points, ko);
+    ASSERT_TRUE(kp.ok());
+    DescriptorOptions o;
+    o.radius = 0.03;
+    auto ours = ComputeDescriptors(points, *kp, o);
+    o.pcl_shot = true;
+    auto pcl = ComputeDescriptors(points, *kp, o);
+    ASSERT_TRUE(ours.ok() && pcl.ok());
+    size_t compared = 0, differ = 0;
+    double worst_frame = 0, worst_bin = 0;
+    for (size_t k = 0; k < kp->size(); ++k) {
+      const auto c = static_cast<Eigen::Index>(k);
+      EXPECT_EQ(ours->valid[k], pcl->valid[k]) << k;
+      if (!ours->valid[k] || !pcl->valid[k]) continue;
+      ++compared;
+      const double frame = (ours->frames.col(c) - pcl->frames.col(c)).cwiseAbs().maxCoeff();
+      // A frame whose axis sign is a near tie may flip in the last bit of
+      // the data: counted, and allowed for 1% of the keypoints.
+      if (frame > 1e-3) {
+        ++differ;
+        continue;
+      }
+      worst_frame = std::max(worst_frame, frame);
+      worst_bin = std::max(
+          worst_bin, static_cast<double>((ours->values.col(c) - pcl->values.col(c)).cwiseAbs().maxCoeff()));
+    }
+    std::printf("SHOT ours vs PCL: %zu keypoints compared, %zu frames differ, largest frame "
+                "difference %.3g, largest bin difference %.3g\n",
+                compared, differ, worst_frame, worst_bin);
+    EXPECT_GT(compared, kp->size() * 9 / 10);
+    EXPECT_LE(differ, compared / 100);
+    EXPECT_LT(worst_frame, 1e-4);
+    EXPECT_LT(worst_bin, 1e-4);
+  }
+}
+
 TEST(Descriptors, MatchingACopyFindsItself) {
   const PointSet points = cloud::SampleMesh(ObjectMesh(), 15000, 7);
   KeypointOptions ko;

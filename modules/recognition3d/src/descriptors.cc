@@ -4,10 +4,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <string>
 #include <vector>
 
 #include "pcl_descriptors.h"
+#include "shot.h"
 #include "percept/cloud/kdtree.h"
 #include "percept/core/parallel.h"
 #include "percept/core/strings.h"
@@ -65,6 +67,65 @@ void SpinImages(const Eigen::Matrix3Xd& surface, const Eigen::Matrix3Xf& normals
       out->values.col(c) /= norm;
     } else {
       out->valid[k] = 0;
+    }
+    return Status::Ok();
+  });
+  (void)ignored;
+}
+
+// The k (1 or 2) nearest valid model descriptors of each valid scene one,
+// exactly, by brute force: squared distances |m|^2 + |s|^2 - 2 m.s from one
+// matrix product per block of scene descriptors (in high dimensions a k-d
+// tree visits nearly every leaf anyway), then the winners' distances
+// recomputed directly. nn holds indices into model_ids, dist squared
+// distances, k per scene descriptor.
+void ExactNearest(const Descriptors& model, const std::vector<int>& model_ids,
+                  const Descriptors& scene, const std::vector<int>& scene_ids, int k, int threads,
+                  std::vector<int>* nn, std::vector<float>* dist) {
+  const Eigen::Index dim = model.values.rows();
+  const auto m = static_cast<Eigen::Index>(model_ids.size());
+  Eigen::MatrixXf data(dim, m);
+  for (Eigen::Index i = 0; i < m; ++i) data.col(i) = model.values.col(model_ids[static_cast<size_t>(i)]);
+  const Eigen::VectorXf data_norms = data.colwise().squaredNorm().transpose();
+  constexpr size_t kBlock = 256;
+  const size_t blocks = (scene_ids.size() + kBlock - 1) / kBlock;
+  const int workers = ResolveThreads(threads, blocks);
+  std::vector<Eigen::MatrixXf> queries(static_cast<size_t>(workers)), dots(static_cast<size_t>(workers));
+  Status ignored = ParallelFor(blocks, workers, [&](size_t b, int w) {
+    const size_t begin = b * kBlock, end = std::min(scene_ids.size(), begin + kBlock);
+    const auto count = static_cast<Eigen::Index>(end - begin);
+    Eigen::MatrixXf& q = queries[static_cast<size_t>(w)];
+    Eigen::MatrixXf& dot = dots[static_cast<size_t>(w)];
+    q.resize(dim, count);
+    for (Eigen::Index j = 0; j < count; ++j) q.col(j) = scene.values.col(scene_ids[begin + static_cast<size_t>(j)]);
+    dot.noalias() = data.transpose() * q;
+    for (Eigen::Index j = 0; j < count; ++j) {
+      float best[2] = {std::numeric_limits<float>::infinity(), std::numeric_limits<float>::infinity()};
+      int arg[2] = {-1, -1};
+      for (Eigen::Index i = 0; i < m; ++i) {
+        const float d2 = data_norms[i] - 2 * dot(i, j);  // + |s|^2, the same for all i
+        if (d2 < best[0]) {
+          best[1] = best[0];
+          arg[1] = arg[0];
+          best[0] = d2;
+          arg[0] = static_cast<int>(i);
+        } else if (d2 < best[1]) {
+          best[1] = d2;
+          arg[1] = static_cast<int>(i);
+        }
+      }
+      const size_t out = (begin + static_cast<size_t>(j)) * static_cast<size_t>(k);
+      for (int r = 0; r < k; ++r) {
+        (*nn)[out + static_cast<size_t>(r)] = arg[r];
+        (*dist)[out + static_cast<size_t>(r)] =
+            arg[r] < 0 ? std::numeric_limits<float>::infinity()
+                       : (data.col(arg[r]) - q.col(j)).squaredNorm();
+      }
+      // The direct distances may reorder a near tie of the product's.
+      if (k == 2 && (*dist)[out + 1] < (*dist)[out]) {
+        std::swap((*nn)[out], (*nn)[out + 1]);
+        std::swap((*dist)[out], (*dist)[out + 1]);
+      }
     }
     return Status::Ok();
   });
@@ -170,10 +231,18 @@ StatusOr<Descriptors> ComputeDescriptors(const PointSet& surface, const std::vec
   std::vector<int> kp(keypoints.size(), -1);
   for (size_t k = 0; k < keypoints.size(); ++k) kp[k] = finite_of[static_cast<size_t>(keypoints[k])];
 
-  // Neighbourhood sizes decide validity (PCL computes a histogram from any
-  // non-empty neighbourhood, which from 1-4 points is noise).
   const cloud::KdTree tree(local, 12, options.threads);
   const int threads = ResolveThreads(options.threads, keypoints.size());
+  if (options.type == DescriptorType::kShot && !options.pcl_shot) {
+    for (size_t k = 0; k < keypoints.size(); ++k) {
+      out.valid[k] = kp[k] >= 0 && normals.col(kp[k]).allFinite();
+    }
+    PERCEPT_RETURN_IF_ERROR(internal::ComputeShot(local, normals, tree, kp,
+                                                  options, &out));
+    return out;
+  }
+  // Neighbourhood sizes decide validity (PCL computes a histogram from any
+  // non-empty neighbourhood, which from 1-4 points is noise).
   std::vector<std::vector<int>> idx(static_cast<size_t>(threads));
   std::vector<std::vector<double>> d2(static_cast<size_t>(threads));
   std::vector<char> enough(keypoints.size(), 0);
@@ -250,27 +319,25 @@ StatusOr<std::vector<DescriptorMatch>> MatchDescriptors(const Descriptors& model
   }
   std::vector<DescriptorMatch> matches;
   if (model_ids.empty() || scene_ids.empty()) return matches;
-  std::vector<float> data(model_ids.size() * dim), queries(scene_ids.size() * dim);
-  for (size_t i = 0; i < model_ids.size(); ++i) {
-    std::copy_n(model.values.col(model_ids[i]).data(), dim, data.data() + i * dim);
-  }
-  for (size_t i = 0; i < scene_ids.size(); ++i) {
-    std::copy_n(scene.values.col(scene_ids[i]).data(), dim, queries.data() + i * dim);
-  }
-  flann::Matrix<float> data_m(data.data(), model_ids.size(), dim);
-  flann::Matrix<float> query_m(queries.data(), scene_ids.size(), dim);
   const int k = model_ids.size() >= 2 && options.ratio < 1 ? 2 : 1;
   std::vector<int> nn(scene_ids.size() * static_cast<size_t>(k), -1);
   std::vector<float> dist(scene_ids.size() * static_cast<size_t>(k), 0);
-  flann::Matrix<int> nn_m(nn.data(), scene_ids.size(), static_cast<size_t>(k));
-  flann::Matrix<float> dist_m(dist.data(), scene_ids.size(), static_cast<size_t>(k));
-  flann::SearchParams params(options.exact ? flann::FLANN_CHECKS_UNLIMITED : options.checks);
-  params.cores = ResolveThreads(options.threads, scene_ids.size());
   if (options.exact) {
-    flann::Index<flann::L2<float>> index(data_m, flann::KDTreeSingleIndexParams(15));
-    index.buildIndex();
-    index.knnSearch(query_m, nn_m, dist_m, static_cast<size_t>(k), params);
+    ExactNearest(model, model_ids, scene, scene_ids, k, options.threads, &nn, &dist);
   } else {
+    std::vector<float> data(model_ids.size() * dim), queries(scene_ids.size() * dim);
+    for (size_t i = 0; i < model_ids.size(); ++i) {
+      std::copy_n(model.values.col(model_ids[i]).data(), dim, data.data() + i * dim);
+    }
+    for (size_t i = 0; i < scene_ids.size(); ++i) {
+      std::copy_n(scene.values.col(scene_ids[i]).data(), dim, queries.data() + i * dim);
+    }
+    flann::Matrix<float> data_m(data.data(), model_ids.size(), dim);
+    flann::Matrix<float> query_m(queries.data(), scene_ids.size(), dim);
+    flann::Matrix<int> nn_m(nn.data(), scene_ids.size(), static_cast<size_t>(k));
+    flann::Matrix<float> dist_m(dist.data(), scene_ids.size(), static_cast<size_t>(k));
+    flann::SearchParams params(options.checks);
+    params.cores = ResolveThreads(options.threads, scene_ids.size());
     flann::seed_random(0);
     flann::Index<flann::L2<float>> index(data_m, flann::KDTreeIndexParams(4));
     index.buildIndex();

@@ -1,5 +1,6 @@
 // SHOT and FPFH through PCL (SHOTEstimationOMP with its SHOT local
-// reference frames, FPFHEstimationOMP), on keypoints with the full surface
+// reference frames: DescriptorOptions::pcl_shot, for comparison with ours in
+// shot.cc; FPFHEstimationOMP), on keypoints with the full surface
 // as search surface.
 #include "pcl_descriptors.h"
 

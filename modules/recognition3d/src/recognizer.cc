@@ -76,48 +76,91 @@ struct Corr {
   Eigen::Matrix3d frame_m = Eigen::Matrix3d::Zero(), frame_s = Eigen::Matrix3d::Zero();
 };
 
-// Geometric-consistency clusters (indices into corrs), largest first.
+// Geometric-consistency clusters (indices into corrs), largest first. Seeds
+// are taken best descriptor distance first; a seed's cluster grows over the
+// correspondences within a diameter of it, also best first. A seed that
+// joined an earlier cluster starts none. Clusters are grown for a batch of
+// seeds in parallel (a cluster does not depend on which seeds are used up)
+// and then accepted in seed order: the result is that of one thread.
 std::vector<std::vector<int>> GroupByConsistency(const std::vector<Corr>& corrs, double consensus,
-                                                 double diameter, size_t min_size) {
-  std::vector<int> order(corrs.size());
+                                                 double diameter, size_t min_size, int threads) {
+  const size_t n = corrs.size();
+  // Ranks: positions in the order of descriptor distance.
+  std::vector<int> order(n);
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(),
                    [&](int a, int b) { return corrs[a].distance < corrs[b].distance; });
-  Eigen::Matrix3Xd scene_points(3, static_cast<Eigen::Index>(corrs.size()));
-  for (size_t i = 0; i < corrs.size(); ++i) scene_points.col(static_cast<Eigen::Index>(i)) = corrs[i].s;
+  Eigen::Matrix3Xd model_points(3, static_cast<Eigen::Index>(n));
+  Eigen::Matrix3Xd scene_points(3, static_cast<Eigen::Index>(n));
+  for (size_t r = 0; r < n; ++r) {
+    model_points.col(static_cast<Eigen::Index>(r)) = corrs[static_cast<size_t>(order[r])].m;
+    scene_points.col(static_cast<Eigen::Index>(r)) = corrs[static_cast<size_t>(order[r])].s;
+  }
   const cloud::KdTree tree(scene_points);
-  std::vector<char> taken(corrs.size(), 0);
-  std::vector<std::vector<int>> clusters;
-  std::vector<int> near;
-  std::vector<double> d2;
-  for (int seed : order) {
-    if (taken[static_cast<size_t>(seed)]) continue;
+  const int workers = ResolveThreads(threads, n);
+  struct Scratch {
+    std::vector<int> near;
+    std::vector<double> d2;
+    std::vector<uint64_t> bits;  // the near set by rank, visited in rank order
+  };
+  std::vector<Scratch> scratch(static_cast<size_t>(workers));
+  for (Scratch& sc : scratch) sc.bits.assign((n + 63) / 64, 0);
+  auto grow = [&](int seed, Scratch* sc, std::vector<int>* cluster) {
     // Only correspondences whose scene point lies within a diameter of the
-    // seed's can belong to the same instance.
-    tree.Radius(corrs[static_cast<size_t>(seed)].s, diameter, &near, &d2);
-    std::sort(near.begin(), near.end(), [&](int a, int b) {
-      return corrs[static_cast<size_t>(a)].distance < corrs[static_cast<size_t>(b)].distance;
-    });
-    std::vector<int> cluster{seed};
-    for (int c : near) {
-      // A correspondence may join several clusters (only seeds are used
-      // up): a wrong cluster grown first must not rob the right one.
-      if (c == seed) continue;
-      const Corr& cc = corrs[static_cast<size_t>(c)];
-      bool consistent = true;
-      for (int j : cluster) {
-        const Corr& cj = corrs[static_cast<size_t>(j)];
-        if (std::abs((cc.m - cj.m).norm() - (cc.s - cj.s).norm()) >= consensus) {
-          consistent = false;
-          break;
+    // seed's can belong to the same instance. A correspondence may join
+    // several clusters (only seeds are used up): a wrong cluster grown first
+    // must not rob the right one.
+    tree.Radius(scene_points.col(seed), diameter, &sc->near, &sc->d2);
+    size_t lo = sc->bits.size(), hi = 0;
+    for (int c : sc->near) {
+      const auto w = static_cast<size_t>(c) >> 6;
+      sc->bits[w] |= uint64_t{1} << (c & 63);
+      lo = std::min(lo, w);
+      hi = std::max(hi, w + 1);
+    }
+    cluster->assign(1, seed);
+    for (size_t w = lo; w < hi; ++w) {
+      for (uint64_t b = sc->bits[w]; b != 0; b &= b - 1) {
+        const int c = static_cast<int>(w * 64) + __builtin_ctzll(b);
+        if (c == seed) continue;
+        const Eigen::Vector3d mc = model_points.col(c), sc_ = scene_points.col(c);
+        bool consistent = true;
+        for (int j : *cluster) {
+          if (std::abs((mc - model_points.col(j)).norm() - (sc_ - scene_points.col(j)).norm()) >=
+              consensus) {
+            consistent = false;
+            break;
+          }
         }
+        if (consistent) cluster->push_back(c);
       }
-      if (consistent) cluster.push_back(c);
+      sc->bits[w] = 0;
     }
-    if (cluster.size() >= min_size) {
-      for (int j : cluster) taken[static_cast<size_t>(j)] = 1;
-      clusters.push_back(std::move(cluster));
+  };
+  std::vector<char> taken(n, 0);
+  std::vector<std::vector<int>> clusters;
+  const size_t batch = 16 * static_cast<size_t>(workers);
+  std::vector<int> seeds;
+  std::vector<std::vector<int>> grown;
+  for (size_t next = 0; next < n;) {
+    seeds.clear();
+    for (; next < n && seeds.size() < batch; ++next) {
+      if (!taken[next]) seeds.push_back(static_cast<int>(next));
     }
+    grown.resize(seeds.size());
+    Status ignored = ParallelFor(seeds.size(), workers, [&](size_t i, int w) {
+      grow(seeds[i], &scratch[static_cast<size_t>(w)], &grown[i]);
+      return Status::Ok();
+    });
+    (void)ignored;
+    for (size_t i = 0; i < seeds.size(); ++i) {
+      if (taken[static_cast<size_t>(seeds[i])] || grown[i].size() < min_size) continue;
+      for (int j : grown[i]) taken[static_cast<size_t>(j)] = 1;
+      clusters.push_back(std::move(grown[i]));
+    }
+  }
+  for (std::vector<int>& cluster : clusters) {
+    for (int& j : cluster) j = order[static_cast<size_t>(j)];
   }
   std::stable_sort(clusters.begin(), clusters.end(),
                    [](const auto& a, const auto& b) { return a.size() > b.size(); });
@@ -461,9 +504,9 @@ Hypothesis RefineAndVerify(const Model& model, int model_index, Eigen::Matrix4d 
     const Eigen::Matrix3d rt = pose.topLeftCorner<3, 3>().transpose();
     const Eigen::Vector3d t = pose.topRightCorner<3, 1>();
     const double reach2 = res.consensus * res.consensus;
-    // At most about 8000 of them (ICP needs no more; dense scans hold
+    // At most about 4000 of them (ICP needs no more; dense scans hold
     // tens of thousands within a diameter).
-    const size_t crop_stride = std::max<size_t>(1, ball.size() / 8000);
+    const size_t crop_stride = std::max<size_t>(1, ball.size() / 4000);
     for (size_t b = 0; b < ball.size(); b += crop_stride) {
       const int q = ball[b];
       double nn2 = 0;
@@ -976,9 +1019,11 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
     return FailedPrecondition("recognition: the scene is empty (" + std::to_string(scene_in.size()) +
                               " points, none finite)");
   }
-  if (options.scene_voxel > 0) {
-    PERCEPT_ASSIGN_OR_RETURN(scene_cloud, cloud::VoxelDownsample(scene_cloud, options.scene_voxel));
-  }
+  // The scene at the model voxel by default: everything after (normals,
+  // descriptors, ICP, verification) works at the models' density, which
+  // is also the cheaper one for dense scans.
+  const double scene_voxel = options.scene_voxel > 0 ? options.scene_voxel : models[0].options.voxel;
+  PERCEPT_ASSIGN_OR_RETURN(scene_cloud, cloud::VoxelDownsample(scene_cloud, scene_voxel));
   result.scene_points = scene_cloud.size();
 
   Resolved res;
@@ -1031,8 +1076,12 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
   // Descriptors see the scene at the models' density: the scene downsampled
   // to the model voxel (a dense scan would cost more and describe another
   // sampling than the model's).
-  PERCEPT_ASSIGN_OR_RETURN(scene.surface,
-                           cloud::VoxelDownsample(scene.cloud, models[0].options.voxel));
+  if (scene_voxel == models[0].options.voxel) {
+    scene.surface = scene.cloud;
+  } else {
+    PERCEPT_ASSIGN_OR_RETURN(scene.surface,
+                             cloud::VoxelDownsample(scene.cloud, models[0].options.voxel));
+  }
   const bool global = options.strategy == RecognitionOptions::Strategy::kGlobal;
   if (!global) {
     PERCEPT_ASSIGN_OR_RETURN(scene.keypoints, DetectKeypoints(scene.surface, ko));
@@ -1103,7 +1152,7 @@ StatusOr<RecognitionResult> Recognize(const PointSet& scene_in, const std::vecto
       const size_t min_size = static_cast<size_t>(options.min_cluster_size);
       std::vector<std::vector<int>> clusters =
           hough ? GroupByHough(corrs, model.centroid - model.surface.origin, 2 * res.consensus, min_size)
-                : GroupByConsistency(corrs, res.consensus, model.diameter, min_size);
+                : GroupByConsistency(corrs, res.consensus, model.diameter, min_size, options.threads);
       // Rigid fits of every cluster (cheap: clusters are small): Umeyama in
       // our RANSAC at the consensus size. Clusters whose fit keeps fewer than
       // min_cluster_size inliers are dropped; the max_hypotheses_per_model

@@ -128,7 +128,7 @@ pipeline::StageDef Recognize3dStage() {
   pipeline::StageDef def;
   def.type = "recognize_3d";
   def.module = "recognition3d";
-  def.version = 2;  // 2: method global
+  def.version = 3;  // 2: method global; 3: the scene at the model voxel, our SHOT
   def.summary =
       "rigid models in a scene cloud: keypoints and local descriptors (or segmentation and "
       "global descriptors against rendered views), ICP poses, hypothesis verification";
@@ -149,7 +149,7 @@ pipeline::StageDef Recognize3dStage() {
       ParamSpec::Double("descriptor_radius", 0).Range(0, 1e3).Doc(
           "descriptor support radius in metres; 0: diameter / 5"),
       ParamSpec::Double("scene_voxel", 0).Range(0, 1e3).Doc(
-          "downsample the scene first (metres); 0: no"),
+          "downsample the scene first (metres); 0: to the model voxel; a voxel below the scan's spacing keeps every point"),
       ParamSpec::Double("scene_keypoint_radius", 0).Range(0, 1e3).Doc(
           "scene keypoint cell in metres; 0: the models' keypoint radius"),
       ParamSpec::Enum("orientation", "viewpoint", {"viewpoint", "outward"}).Doc(

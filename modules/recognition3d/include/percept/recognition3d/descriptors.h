@@ -15,14 +15,17 @@
 //         Salti & Di Stefano 2010, PCL's UniqueShapeContext): point counts in
 //         14 azimuth x 14 elevation x 10 log-radius bins, 1960.
 //
-// SHOT, FPFH, PFH and 3dsc run on PCL (src/pcl_descriptors*.cc), spin
-// images are ours, all behind this interface: each keypoint looks at the `surface` points within `radius`,
+// SHOT and spin images are ours (src/shot.cc: the descriptor of PCL's
+// SHOTEstimation within 1e-6, about 4x faster; `pcl_shot` runs PCL's
+// instead); FPFH, PFH and 3dsc run on PCL (src/pcl_descriptors*.cc), all
+// behind this interface: each keypoint looks at the `surface` points within `radius`,
 // whose normals must be given. A keypoint whose neighbourhood is too small
 // (fewer than `min_neighbors` points, or a histogram that is not finite)
 // is marked invalid; matching skips it.
 //
-// Matching: for each scene descriptor, its nearest model descriptor (FLANN
-// k-d tree, exact by default), kept when the distance is at most
+// Matching: for each scene descriptor, its nearest model descriptor (exact
+// by default: brute force by blocked matrix products, which in these
+// dimensions beats a k-d tree; FLANN's randomized trees otherwise), kept when the distance is at most
 // max_distance and, with ratio < 1, when it is below ratio times the second
 // nearest (Lowe's test).
 #pragma once
@@ -49,6 +52,9 @@ struct DescriptorOptions {
   int spin_width = 8;    // spin: image width in bins (>= 2)
   int min_neighbors = 5; // fewer points within radius: invalid
   int threads = 0;       // 0 = all cores
+  // SHOT by PCL's SHOTEstimationOMP instead of ours (the same descriptor
+  // within float rounding; for comparison).
+  bool pcl_shot = false;
   Status Check() const;
 };
 
@@ -76,8 +82,8 @@ StatusOr<Descriptors> ComputeDescriptors(const PointSet& surface, const std::vec
 struct MatchOptions {
   double max_distance = 0;  // descriptor-space L2; 0: no limit
   double ratio = 1.0;       // in (0, 1]; 1: no ratio test
-  // Exact search (FLANN's single k-d tree, as PCL's KdTreeFLANN); false:
-  // 4 randomized trees with `checks` leaves visited, seeded.
+  // Exact search (the answer of PCL's KdTreeFLANN, by brute force); false:
+  // FLANN's 4 randomized trees with `checks` leaves visited, seeded.
   bool exact = true;
   int checks = 256;
   int threads = 0;

@@ -1,9 +1,10 @@
 // Local-feature recognition of rigid models in a scene (the course's "3D
 // descriptor recognition"): which models are where, as 6-DoF poses.
 //
-//   1. The scene: non-finite points dropped, optionally voxel-downsampled,
-//      normals (kNN, facing the viewpoint); keypoints and descriptors on the
-//      scene downsampled to the model voxel (the models' density).
+//   1. The scene: non-finite points dropped, voxel-downsampled (to the
+//      model voxel unless scene_voxel says otherwise), normals (kNN, facing
+//      the viewpoint); keypoints and descriptors on the scene at the model
+//      voxel (the models' density).
 //   2. Each model (BuildModel, done once): surface points with normals,
 //      keypoints, descriptors, and its diameter.
 //      On both, keypoints on flat patches are dropped (DropFlatKeypoints):
@@ -129,7 +130,7 @@ struct RecognitionOptions {
   int global_candidates = 8;         // nearest views per model and cluster
   double table_distance = 0;         // 0: 2 model voxels
   double cluster_tolerance = 0;      // 0: 2.5 model voxels
-  double scene_voxel = 0;            // 0: no downsampling of the scene
+  double scene_voxel = 0;            // 0: the model voxel
   int normal_neighbors = 10;         // scene normals (kNN)
   // The sensor, in scene coordinates (a Kinect or scanner frame: the origin).
   // Scene normals face it and verification simulates its range image. Unset
