@@ -480,11 +480,11 @@ int main(int argc, char** argv) {
       ->required();
   recognize->add_option("--method", recognize_args.method,
                         "local (keypoints, local descriptors) or global (table plane, clusters, "
-                        "VFH or ESF against rendered views; needs --viewpoint x,y,z)")
+                        "VFH, ESF or CVFH against rendered views; needs --viewpoint x,y,z)")
       ->check(CLI::IsMember({"local", "global"}));
   recognize->add_option("--global-descriptor", recognize_args.global_descriptor,
-                        "--method global: vfh or esf")
-      ->check(CLI::IsMember({"vfh", "esf"}));
+                        "--method global: vfh, esf or cvfh")
+      ->check(CLI::IsMember({"vfh", "esf", "cvfh"}));
   recognize->add_option("--grouping", recognize_args.grouping,
                         "--method local: consistency (geometric) or hough (votes in SHOT's frames)")
       ->check(CLI::IsMember({"consistency", "hough"}));
@@ -512,7 +512,8 @@ int main(int argc, char** argv) {
 
   percept::app::Train3dArgs train3d_args;
   auto* train3d = app.add_subcommand(
-      "train-3d", "build a 3D model library once (surfaces, keypoints, descriptors) for recognize");
+      "train-3d",
+      "build a 3D model library once (surfaces, keypoints, descriptors, rendered views) for recognize");
   train3d->add_option("--models", train3d_args.models, "a model file or a folder of them")->required();
   train3d->add_option("--out", train3d_args.out, "the library file to write")->required();
   train3d->add_option("--units", train3d_args.units, "units of the model files")
@@ -527,6 +528,12 @@ int main(int argc, char** argv) {
   train3d->add_option("--descriptor-radius", train3d_args.descriptor_radius,
                       "descriptor support radius in metres (0: model diameter / 5)")
       ->check(CLI::Range(0.0, 1e3));
+  train3d->add_option("--global-descriptor", train3d_args.global_descriptor,
+                      "views for recognize --method global: vfh, esf, cvfh or none")
+      ->check(CLI::IsMember({"vfh", "esf", "cvfh", "none"}));
+  train3d->add_option("--view-subdivisions", train3d_args.view_subdivisions,
+                      "views on an icosahedron subdivided this often (0: 12, 1: 42, 2: 162)")
+      ->check(CLI::Range(0, 3));
   train3d->add_option("--threads", train3d_args.threads, "worker threads; 0 = all cores")
       ->check(CLI::NonNegativeNumber);
 

@@ -52,6 +52,21 @@ int RunTrain3d(const Train3dArgs& args) {
     std::cerr << "percept train-3d: " << models.status().message() << "\n";
     return 1;
   }
+  if (args.global_descriptor != "none") {
+    recognition3d::ViewOptions views;
+    views.subdivisions = args.view_subdivisions;
+    const auto type = recognition3d::GlobalDescriptorTypeFromName(args.global_descriptor);
+    if (!type.ok()) {
+      std::cerr << "percept train-3d: " << type.status().message() << "\n";
+      return 2;
+    }
+    for (recognition3d::Model& m : *models) {
+      if (Status s = recognition3d::BuildModelViews(&m, views, *type, args.threads); !s.ok()) {
+        std::cerr << "percept train-3d: " << s.message() << "\n";
+        return 1;
+      }
+    }
+  }
   if (Status s = recognition3d::WriteModelLibrary(args.out, *models); !s.ok()) {
     std::cerr << "percept train-3d: " << s.message() << "\n";
     return 1;
@@ -60,7 +75,10 @@ int RunTrain3d(const Train3dArgs& args) {
     std::cout << m.name << ": " << m.surface.size() << " surface points, " << m.keypoints.size()
               << " keypoints, " << m.descriptors.NumValid() << " "
               << recognition3d::DescriptorTypeName(m.options.descriptor)
-              << " descriptors, diameter " << m.diameter << " m\n";
+              << " descriptors, " << m.views.size() << " views ("
+              << m.view_descriptors.cols() << " "
+              << (m.views.empty() ? "none" : recognition3d::GlobalDescriptorTypeName(m.view_descriptor))
+              << " descriptors), diameter " << m.diameter << " m\n";
   }
   std::cout << "library " << args.out << " (version " << recognition3d::kModelLibraryVersion
             << ", " << models->size() << " models)\n";

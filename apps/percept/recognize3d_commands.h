@@ -35,11 +35,14 @@ struct Train3dArgs {
   std::string descriptor = "shot";
   double keypoint_radius = 0;
   double descriptor_radius = 0;
+  std::string global_descriptor = "vfh";  // views for --method global; "none": no views
+  int view_subdivisions = 1;
   int threads = 0;
 };
 
 // `percept train-3d --models DIR --out LIB`: builds every model once (surface,
-// keypoints, descriptors) and writes the versioned library that `percept
+// keypoints, descriptors, and unless --global-descriptor none the rendered
+// views with their global descriptors) and writes the versioned library that `percept
 // recognize --models LIB` reads. Exit 2 for usage errors, 1 for a model that
 // cannot be built or an unwritable output.
 int RunTrain3d(const Train3dArgs& args);

@@ -83,9 +83,11 @@ TEST(RecognizeCli, MilkCartonByTheGlobalStrategy) {
 TEST(RecognizeCli, Train3dLibraryIsUsedAndCheckedByRecognize) {
   if (!fs::exists(kMilk + "/milk.pcd")) GTEST_SKIP() << "shared dataset not found: " << kMilk;
   const std::string dir = FreshDir("lib");
-  auto r = RunPercept({"train-3d", "--models", kMilk + "/milk.pcd", "--out", dir + "/milk.r3d"});
+  auto r = RunPercept({"train-3d", "--models", kMilk + "/milk.pcd", "--out", dir + "/milk.r3d",
+                       "--global-descriptor", "cvfh"});
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
-  EXPECT_NE(r.out.find("version 1"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("version 2"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("42 views"), std::string::npos) << r.out;
   r = RunPercept({"recognize", "--scene", kMilk + "/milk_cartoon_all_small_clorox.pcd", "--models",
                   dir + "/milk.r3d", "--out", dir + "/out"});
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
@@ -93,6 +95,30 @@ TEST(RecognizeCli, Train3dLibraryIsUsedAndCheckedByRecognize) {
   const nlohmann::json d = nlohmann::json::parse(in);
   ASSERT_GE(d["detections"].size(), 1u);
   EXPECT_EQ(d["detections"][0]["model"], "milk");
+  // The global strategy with the library's CVFH views (none rendered now):
+  // the carton alone, near its true position.
+  r = RunPercept({"recognize", "--scene", kMilk + "/milk_cartoon_all_small_clorox.pcd", "--models",
+                  dir + "/milk.r3d", "--method", "global", "--global-descriptor", "cvfh", "--out",
+                  dir + "/global"});
+  ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
+  {
+    std::ifstream gin(dir + "/global/detections.json");
+    const nlohmann::json g = nlohmann::json::parse(gin);
+    ASSERT_EQ(g["detections"].size(), 1u) << r.out;
+    EXPECT_EQ(g["models"][0]["views"].get<int>(), 42);
+    auto gt = cloud::ReadTransform(kMilk + "/gt_milk_to_scene.txt");
+    ASSERT_TRUE(gt.ok()) << gt.status().ToString();
+    for (int row = 0; row < 3; ++row) {
+      EXPECT_NEAR(g["detections"][0]["pose"][row * 4 + 3].get<double>(), (*gt)(row, 3), 0.03);
+    }
+  }
+  // Views of another descriptor than the library's: refused, saying how to
+  // rebuild.
+  r = RunPercept({"recognize", "--scene", kMilk + "/milk_cartoon_all_small_clorox.pcd", "--models",
+                  dir + "/milk.r3d", "--method", "global", "--out", dir + "/global2"});
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("--global-descriptor vfh"), std::string::npos) << r.err;
+  EXPECT_FALSE(fs::exists(dir + "/global2/detections.json"));
   // The library holds SHOT descriptors: asking for FPFH is refused.
   r = RunPercept({"recognize", "--scene", kMilk + "/milk_cartoon_all_small_clorox.pcd", "--models",
                   dir + "/milk.r3d", "--descriptor", "fpfh", "--out", dir + "/out2"});

@@ -486,7 +486,48 @@ TEST(GlobalDescriptors, VfhOfARigidCopyAgreesAndDependsOnTheView) {
   few.positions.conservativeResize(3, 5);
   few.normals.conservativeResize(3, 5);
   EXPECT_FALSE(ComputeGlobalDescriptor(few, GlobalDescriptorType::kVfh, viewpoint).ok());
-  EXPECT_FALSE(GlobalDescriptorTypeFromName("cvfh").ok());
+  EXPECT_FALSE(GlobalDescriptorTypeFromName("gasd").ok());
+}
+
+// CVFH: one descriptor per smooth region, each with its region's centroid
+// and normal. The box object's flat faces give several regions. A rigid copy
+// of a curved cloud (on flat faces every point pair has the same angle
+// features, exactly on VFH's bin edges, where float rounding of the motion
+// moves whole bins), seen from the moved viewpoint, gets the same
+// descriptors, with centroids and normals moved with it.
+TEST(GlobalDescriptors, CvfhDescribesEachSmoothRegionAndMovesWithTheCloud) {
+  const PointSet points = cloud::SampleMesh(ObjectMesh(), 6000, 12);
+  const Eigen::Vector3d viewpoint(0.3, 0.2, 0.6);
+  auto regions = ComputeGlobalDescriptors(points, GlobalDescriptorType::kCvfh, viewpoint, 0.004);
+  ASSERT_TRUE(regions.ok()) << regions.status().ToString();
+  ASSERT_EQ(regions->values.rows(), 308);
+  std::printf("CVFH of the box object: %ld regions\n", static_cast<long>(regions->values.cols()));
+  EXPECT_GE(regions->values.cols(), 6);
+
+  const PointSet curved = Ellipsoid(6000, 4);
+  const Eigen::Matrix4d m = Pose(0.7, -0.4, 2.1, {0.3, -1.2, 0.8});
+  const Eigen::Matrix3d r = m.topLeftCorner<3, 3>();
+  const Eigen::Vector3d t = m.topRightCorner<3, 1>();
+  auto a = ComputeGlobalDescriptors(curved, GlobalDescriptorType::kCvfh, viewpoint, 0.004);
+  auto b = ComputeGlobalDescriptors(Transformed(curved, m), GlobalDescriptorType::kCvfh,
+                                    r * viewpoint + t, 0.004);
+  ASSERT_TRUE(a.ok() && b.ok()) << a.status().ToString();
+  ASSERT_EQ(a->values.cols(), b->values.cols());
+  // Float rounding moves a point or two across a region's border (the
+  // regions grow over recomputed normals, against an angle threshold):
+  // measured 0.45% of the histogram mass and 0.055 mm at the centroid; a
+  // viewpoint handled wrongly gave 13% and flipped normals.
+  for (Eigen::Index c = 0; c < a->values.cols(); ++c) {
+    EXPECT_LT((a->values.col(c) - b->values.col(c)).lpNorm<1>(), 1e-2 * a->values.col(c).lpNorm<1>()) << c;
+    EXPECT_LT((r * a->centroids.col(c).cast<double>() + t - b->centroids.col(c).cast<double>()).norm(), 2e-4);
+    EXPECT_GT((r * a->normals.col(c).cast<double>()).dot(b->normals.col(c).cast<double>()), 0.999);
+  }
+  // One descriptor, as before, for VFH; CVFH is not a single descriptor.
+  auto vfh = ComputeGlobalDescriptors(points, GlobalDescriptorType::kVfh, viewpoint, 0.004);
+  ASSERT_TRUE(vfh.ok());
+  EXPECT_EQ(vfh->values.cols(), 1);
+  EXPECT_FALSE(ComputeGlobalDescriptor(points, GlobalDescriptorType::kCvfh, viewpoint).ok());
+  EXPECT_FALSE(ComputeGlobalDescriptors(points, GlobalDescriptorType::kCvfh, viewpoint, 0).ok());
 }
 
 // ESF: the same cloud gives the same histogram (a seeded sampler, unlike
@@ -639,18 +680,49 @@ TEST(ModelLibrary, RoundTripsAndRefusesOtherVersionsAndParameters) {
   EXPECT_NE(refused.message().find("descriptor_radius"), std::string::npos) << refused.message();
   // Another version: refused with the version named.
   std::string bytes = test::Slurp(path);
-  std::string v2 = bytes;
-  v2[8] = 2;
-  test::Spit(dir.Sub("v2.r3d"), v2);
-  auto old = ReadModelLibrary(dir.Sub("v2.r3d"));
+  std::string v1 = bytes;
+  v1[8] = 1;
+  test::Spit(dir.Sub("v1.r3d"), v1);
+  auto old = ReadModelLibrary(dir.Sub("v1.r3d"));
   ASSERT_FALSE(old.ok());
-  EXPECT_NE(old.status().message().find("library version 2"), std::string::npos)
+  EXPECT_NE(old.status().message().find("library version 1"), std::string::npos)
       << old.status().message();
   // Truncated: the byte offset is named.
   test::Spit(dir.Sub("cut.r3d"), bytes.substr(0, bytes.size() / 2));
   auto cut = ReadModelLibrary(dir.Sub("cut.r3d"));
   ASSERT_FALSE(cut.ok());
   EXPECT_NE(cut.status().message().find("byte"), std::string::npos) << cut.status().message();
+  // Views for the global strategy: kept as they were rendered and described;
+  // asked for other views, refused with the way to rebuild.
+  Model with_views = *model;
+  ViewOptions vo;
+  vo.subdivisions = 0;
+  ASSERT_TRUE(BuildModelViews(&with_views, vo, GlobalDescriptorType::kCvfh).ok());
+  ASSERT_TRUE(WriteModelLibrary(dir.Sub("views.r3d"), {with_views, *model}).ok());
+  auto views_back = ReadModelLibrary(dir.Sub("views.r3d"));
+  ASSERT_TRUE(views_back.ok()) << views_back.status().ToString();
+  const Model& v = (*views_back)[0];
+  ASSERT_EQ(v.views.size(), 12u);
+  for (size_t i = 0; i < v.views.size(); ++i) {
+    EXPECT_EQ(v.views[i].cam_from_model, with_views.views[i].cam_from_model);
+    EXPECT_EQ(v.views[i].camera, with_views.views[i].camera);
+    EXPECT_EQ(v.views[i].visible, with_views.views[i].visible);
+  }
+  EXPECT_EQ(v.view_valid, with_views.view_valid);
+  EXPECT_EQ(v.view_descriptor, GlobalDescriptorType::kCvfh);
+  EXPECT_EQ(v.view_options.subdivisions, 0);
+  EXPECT_EQ(v.view_descriptors, with_views.view_descriptors);
+  EXPECT_EQ(v.view_descriptor_view, with_views.view_descriptor_view);
+  EXPECT_EQ(v.view_descriptor_centroids, with_views.view_descriptor_centroids);
+  EXPECT_EQ(v.view_descriptor_normals, with_views.view_descriptor_normals);
+  EXPECT_TRUE((*views_back)[1].views.empty());
+  EXPECT_TRUE(CheckLibraryViews(v, GlobalDescriptorType::kCvfh, vo).ok());
+  EXPECT_TRUE(CheckLibraryViews((*views_back)[1], GlobalDescriptorType::kVfh, ViewOptions()).ok());
+  const Status other_views = CheckLibraryViews(v, GlobalDescriptorType::kVfh, ViewOptions());
+  ASSERT_FALSE(other_views.ok());
+  EXPECT_NE(other_views.message().find("--global-descriptor vfh --view-subdivisions 1"),
+            std::string::npos)
+      << other_views.message();
   // Not a library at all.
   test::Spit(dir.Sub("cloud.xyz"), "0 0 0\n");
   EXPECT_FALSE(IsModelLibrary(dir.Sub("cloud.xyz")));

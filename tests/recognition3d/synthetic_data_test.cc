@@ -141,13 +141,15 @@ TEST(SyntheticScenes, FpfhAndSpinImagesForComparison) {
   }
 }
 
-// The global strategy (segmentation first: TableTop clusters, VFH or ESF against
+// The global strategy (segmentation first: TableTop clusters, VFH, ESF or CVFH against
 // 42 views rendered around the model, poses from the 8 nearest views, ICP
 // of each cluster onto the model) on the same kind of scenes, without
 // occlusion and with the 30%. Global descriptors describe the whole
 // visible object, so occlusion changes them: the comparison the course
-// cites (Alexandre 2012) and why the local strategy is the default.
-TEST(SyntheticScenes, GlobalVfhAndEsfWithAndWithoutOcclusion) {
+// cites (Alexandre 2012) and why the local strategy is the default. CVFH
+// describes each smooth region on its own (Aldoma et al. 2011), which
+// occlusion changes less.
+TEST(SyntheticScenes, GlobalVfhEsfAndCvfhWithAndWithoutOcclusion) {
   if (!std::filesystem::exists(kBunny)) GTEST_SKIP() << "shared dataset not found: " << kBunny;
   BunnyData bunny;
   ASSERT_TRUE(LoadBunny(&bunny));
@@ -155,9 +157,12 @@ TEST(SyntheticScenes, GlobalVfhAndEsfWithAndWithoutOcclusion) {
   ASSERT_TRUE(model.ok()) << model.status().ToString();
   RecognitionOptions ro;
   ro.strategy = RecognitionOptions::Strategy::kGlobal;
-  for (const GlobalDescriptorType type : {GlobalDescriptorType::kVfh, GlobalDescriptorType::kEsf}) {
+  for (const GlobalDescriptorType type :
+       {GlobalDescriptorType::kVfh, GlobalDescriptorType::kEsf, GlobalDescriptorType::kCvfh}) {
     ASSERT_TRUE(BuildModelViews(&*model, ViewOptions(), type).ok());
     EXPECT_EQ(model->views.size(), 42u);
+    std::printf("%s: %ld descriptors for %zu views\n", GlobalDescriptorTypeName(type),
+                static_cast<long>(model->view_descriptors.cols()), model->views.size());
     const char* name = GlobalDescriptorTypeName(type);
     for (const double occlusion : {0.0, 0.3}) {
       const Counts c =
@@ -171,9 +176,14 @@ TEST(SyntheticScenes, GlobalVfhAndEsfWithAndWithoutOcclusion) {
       // Measured 2026-12-23, VFH: 0.885 (23 / 26) without occlusion, 0.077
       // (1 / 13) with 30%; ESF (rotation invariant, so the view it picks
       // says less about the pose): 0.385 (10 / 26) and 0.077 on 8 and 4
-      // scenes.
+      // scenes. CVFH (about 3 smooth regions per view, poses also from the
+      // matched regions): 0.923 (24 / 26) and 0.615 (8 / 13): a region the
+      // occlusion leaves whole is still described as in the view.
       if (occlusion == 0 && type == GlobalDescriptorType::kVfh) {
         EXPECT_GE(recall, 0.7);
+      }
+      if (type == GlobalDescriptorType::kCvfh) {
+        EXPECT_GE(recall, occlusion == 0 ? 0.8 : 0.4);
       }
     }
   }

@@ -247,8 +247,119 @@ Status WriteModelLibrary(const std::string& path, const std::vector<Model>& mode
     w.Put<uint32_t>(static_cast<uint32_t>(m.descriptors.frames.cols() > 0 ? 9 : 0));
     w.PutBytes(m.descriptors.frames.data(),
                static_cast<size_t>(m.descriptors.frames.size()) * sizeof(float));
+    // The global strategy's views (version 2).
+    w.Put<uint32_t>(static_cast<uint32_t>(m.views.size()));
+    if (m.views.empty()) continue;
+    w.Put<uint32_t>(static_cast<uint32_t>(m.view_descriptor));
+    w.Put<int32_t>(m.view_options.subdivisions);
+    w.Put<double>(m.view_options.distance);
+    w.Put<double>(m.view_options.pixel);
+    for (size_t v = 0; v < m.views.size(); ++v) {
+      const ModelView& view = m.views[v];
+      w.PutBytes(view.cam_from_model.data(), 16 * sizeof(double));
+      w.PutBytes(view.camera.data(), 3 * sizeof(double));
+      w.Put<uint8_t>(m.view_valid[v] ? 1 : 0);
+      w.Put<uint64_t>(view.visible.size());
+      for (int i : view.visible) w.Put<int32_t>(i);
+    }
+    w.Put<uint32_t>(static_cast<uint32_t>(m.view_descriptors.rows()));
+    w.Put<uint64_t>(static_cast<uint64_t>(m.view_descriptors.cols()));
+    for (int v : m.view_descriptor_view) w.Put<int32_t>(v);
+    w.PutBytes(m.view_descriptors.data(), static_cast<size_t>(m.view_descriptors.size()) * sizeof(float));
+    w.PutBytes(m.view_descriptor_centroids.data(),
+               static_cast<size_t>(m.view_descriptor_centroids.size()) * sizeof(float));
+    w.PutBytes(m.view_descriptor_normals.data(),
+               static_cast<size_t>(m.view_descriptor_normals.size()) * sizeof(float));
   }
   return WriteFileAtomic(path, w.data());
+}
+
+namespace {
+
+// A library model's views (WriteModelLibrary): none, or the descriptor, view
+// options, cameras and visible points (indices below the n surface points),
+// and the descriptor columns with their views.
+Status ReadViews(BinaryReader* r, uint64_t n, Model* m) {
+  uint32_t count = 0;
+  PERCEPT_RETURN_IF_ERROR(r->Get(&count, "the view count"));
+  if (count == 0) return Status::Ok();
+  PERCEPT_RETURN_IF_ERROR(r->CheckCount(count, 16 * sizeof(double), "views"));
+  uint32_t type = 0;
+  const size_t type_at = r->offset();
+  PERCEPT_RETURN_IF_ERROR(r->Get(&type, "the view descriptor"));
+  if (type > 2) return r->Error(type_at, "expected a view descriptor 0-2, got " + std::to_string(type));
+  m->view_descriptor = static_cast<GlobalDescriptorType>(type);
+  PERCEPT_RETURN_IF_ERROR(r->Get(&m->view_options.subdivisions, "the view subdivisions"));
+  PERCEPT_RETURN_IF_ERROR(r->Get(&m->view_options.distance, "the view distance"));
+  PERCEPT_RETURN_IF_ERROR(r->Get(&m->view_options.pixel, "the view pixel"));
+  m->views.resize(count);
+  m->view_valid.resize(count);
+  for (uint32_t v = 0; v < count; ++v) {
+    ModelView& view = m->views[v];
+    PERCEPT_RETURN_IF_ERROR(r->GetBytes(view.cam_from_model.data(), 16 * sizeof(double), "a view pose"));
+    PERCEPT_RETURN_IF_ERROR(r->GetBytes(view.camera.data(), 3 * sizeof(double), "a view camera"));
+    uint8_t valid = 0;
+    PERCEPT_RETURN_IF_ERROR(r->Get(&valid, "a view validity flag"));
+    m->view_valid[v] = valid ? 1 : 0;
+    uint64_t visible = 0;
+    PERCEPT_RETURN_IF_ERROR(r->Get(&visible, "the visible point count"));
+    PERCEPT_RETURN_IF_ERROR(r->CheckCount(visible, sizeof(int32_t), "visible points"));
+    view.visible.resize(visible);
+    for (uint64_t k = 0; k < visible; ++k) {
+      const size_t at = r->offset();
+      PERCEPT_RETURN_IF_ERROR(r->Get(&view.visible[k], "a visible point"));
+      if (view.visible[k] < 0 || static_cast<uint64_t>(view.visible[k]) >= n) {
+        return r->Error(at, "expected a visible point below the " + std::to_string(n) +
+                                " points, got " + std::to_string(view.visible[k]));
+      }
+    }
+  }
+  uint32_t rows = 0;
+  uint64_t cols = 0;
+  const size_t rows_at = r->offset();
+  PERCEPT_RETURN_IF_ERROR(r->Get(&rows, "the view descriptor size"));
+  if (static_cast<int>(rows) != GlobalDescriptorSize(m->view_descriptor)) {
+    return r->Error(rows_at, std::string("expected the bin count of ") +
+                                 GlobalDescriptorTypeName(m->view_descriptor) + ", got " +
+                                 std::to_string(rows));
+  }
+  PERCEPT_RETURN_IF_ERROR(r->Get(&cols, "the view descriptor count"));
+  PERCEPT_RETURN_IF_ERROR(
+      r->CheckCount(cols, sizeof(int32_t) + (rows + 6) * sizeof(float), "view descriptors"));
+  m->view_descriptor_view.resize(cols);
+  for (uint64_t c = 0; c < cols; ++c) {
+    const size_t at = r->offset();
+    PERCEPT_RETURN_IF_ERROR(r->Get(&m->view_descriptor_view[c], "a descriptor's view"));
+    if (m->view_descriptor_view[c] < 0 || static_cast<uint32_t>(m->view_descriptor_view[c]) >= count) {
+      return r->Error(at, "expected a view below " + std::to_string(count) + ", got " +
+                              std::to_string(m->view_descriptor_view[c]));
+    }
+  }
+  m->view_descriptors.resize(rows, static_cast<Eigen::Index>(cols));
+  m->view_descriptor_centroids.resize(3, static_cast<Eigen::Index>(cols));
+  m->view_descriptor_normals.resize(3, static_cast<Eigen::Index>(cols));
+  PERCEPT_RETURN_IF_ERROR(
+      r->GetBytes(m->view_descriptors.data(), cols * rows * sizeof(float), "view descriptors"));
+  PERCEPT_RETURN_IF_ERROR(r->GetBytes(m->view_descriptor_centroids.data(), cols * 3 * sizeof(float),
+                                      "view descriptor centroids"));
+  return r->GetBytes(m->view_descriptor_normals.data(), cols * 3 * sizeof(float),
+                     "view descriptor normals");
+}
+
+}  // namespace
+
+Status CheckLibraryViews(const Model& model, GlobalDescriptorType type, const ViewOptions& views) {
+  if (model.views.empty()) return Status::Ok();
+  if (model.view_descriptor == type && model.view_options.subdivisions == views.subdivisions) {
+    return Status::Ok();
+  }
+  return FailedPrecondition(
+      "library model '" + model.name + "' holds " + std::to_string(model.views.size()) + " " +
+      GlobalDescriptorTypeName(model.view_descriptor) + " views (subdivisions " +
+      std::to_string(model.view_options.subdivisions) + "), not the requested " +
+      GlobalDescriptorTypeName(type) + " (subdivisions " + std::to_string(views.subdivisions) +
+      "): rebuild it with `percept train-3d --global-descriptor " + GlobalDescriptorTypeName(type) +
+      " --view-subdivisions " + std::to_string(views.subdivisions) + "`, or give the model files");
 }
 
 StatusOr<std::vector<Model>> ReadModelLibrary(const std::string& path) {
@@ -343,6 +454,7 @@ StatusOr<std::vector<Model>> ReadModelLibrary(const std::string& path) {
       PERCEPT_RETURN_IF_ERROR(
           r.GetBytes(m.descriptors.frames.data(), nk * 9 * sizeof(float), "frames"));
     }
+    PERCEPT_RETURN_IF_ERROR(ReadViews(&r, n, &m));
   }
   PERCEPT_RETURN_IF_ERROR(r.ExpectEnd());
   return models;

@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <numeric>
 #include <optional>
 #include <string>
@@ -584,7 +585,7 @@ void AddDistinct(std::vector<Hypothesis>* model_hyps, const std::vector<char>& o
 // here the same way for both (20 neighbours within 3 voxels, facing the
 // viewpoint, in local coordinates): a scan's normals and a CAD model's exact
 // ones would otherwise differ by the scan's noise.
-StatusOr<Eigen::VectorXf> DescribeGlobally(PointSet cloud, GlobalDescriptorType type,
+StatusOr<GlobalDescriptors> DescribeGlobally(PointSet cloud, GlobalDescriptorType type,
                                            const Eigen::Vector3d& viewpoint, double voxel) {
   cloud::NormalOptions no;
   no.k = 20;
@@ -593,7 +594,7 @@ StatusOr<Eigen::VectorXf> DescribeGlobally(PointSet cloud, GlobalDescriptorType 
   no.threads = 1;
   PERCEPT_RETURN_IF_ERROR(cloud::EstimateNormals(&cloud, no));
   PointSet finite = cloud::RemoveNonFinite(cloud);
-  return ComputeGlobalDescriptor(finite, type, viewpoint);
+  return ComputeGlobalDescriptors(finite, type, viewpoint, voxel);
 }
 
 // The principal direction, in the plane spanned by e1 and e2, of `points`
@@ -643,7 +644,7 @@ Status GlobalHypotheses(const std::vector<Model>& models, const PreparedScene& s
   struct Cluster {
     PointSet cloud;
     Eigen::Vector3d centroid;
-    Eigen::VectorXf descriptor;
+    GlobalDescriptors descriptors;  // a column each (CVFH: one per smooth region)
   };
   std::vector<Cluster> clusters;
   for (const std::vector<int>& object : seg.objects) {
@@ -652,11 +653,11 @@ Status GlobalHypotheses(const std::vector<Model>& models, const PreparedScene& s
     for (int i : object) in_object[static_cast<size_t>(i)] = true;
     c.cloud = scene.surface.Select(in_object);  // the object's points, in index order
     if (CloudDiameter(c.cloud) > 1.5 * res.diameter) continue;
-    StatusOr<Eigen::VectorXf> d =
+    StatusOr<GlobalDescriptors> d =
         DescribeGlobally(c.cloud, models[0].view_descriptor, viewpoint_local, voxel);
     if (!d.ok()) continue;
     c.centroid = c.cloud.positions.rowwise().mean();
-    c.descriptor = std::move(d).value();
+    c.descriptors = std::move(d).value();
     clusters.push_back(std::move(c));
   }
   result->scene_clusters = clusters.size();
@@ -665,7 +666,8 @@ Status GlobalHypotheses(const std::vector<Model>& models, const PreparedScene& s
   for (size_t mi = 0; mi < models.size(); ++mi) {
     const Model& model = models[mi];
     const auto match_start = Clock::now();
-    // Per cluster, the nearest valid views (L1 between the histograms).
+    // Per cluster, the nearest valid views (L1 between the histograms; with
+    // several descriptors per view or cluster, the closest pair).
     struct Candidate {
       size_t cluster;
       size_t view;
@@ -677,13 +679,23 @@ Status GlobalHypotheses(const std::vector<Model>& models, const PreparedScene& s
     std::vector<PointSet> view_clouds(model.views.size());
     std::vector<Eigen::Vector3d> view_centroids(model.views.size());
     for (size_t ci = 0; ci < clusters.size(); ++ci) {
+      std::vector<double> best(model.views.size(), std::numeric_limits<double>::infinity());
+      // Per view, its closest pair: (cluster column, view column).
+      std::vector<std::pair<Eigen::Index, Eigen::Index>> pair(model.views.size(), {0, 0});
+      const GlobalDescriptors& mine = clusters[ci].descriptors;
+      for (Eigen::Index col = 0; col < model.view_descriptors.cols(); ++col) {
+        const auto v = static_cast<size_t>(model.view_descriptor_view[static_cast<size_t>(col)]);
+        for (Eigen::Index j = 0; j < mine.values.cols(); ++j) {
+          const double d = (model.view_descriptors.col(col) - mine.values.col(j)).lpNorm<1>();
+          if (d < best[v]) {
+            best[v] = d;
+            pair[v] = {j, col};
+          }
+        }
+      }
       std::vector<std::pair<double, size_t>> nearest;
       for (size_t v = 0; v < model.views.size(); ++v) {
-        if (!model.view_valid[v]) continue;
-        nearest.emplace_back((model.view_descriptors.col(static_cast<Eigen::Index>(v)) -
-                              clusters[ci].descriptor)
-                                 .lpNorm<1>(),
-                             v);
+        if (model.view_valid[v] && std::isfinite(best[v])) nearest.emplace_back(best[v], v);
       }
       const size_t k = std::min<size_t>(nearest.size(), static_cast<size_t>(options.global_candidates));
       std::partial_sort(nearest.begin(), nearest.begin() + static_cast<std::ptrdiff_t>(k), nearest.end());
@@ -720,6 +732,39 @@ Status GlobalHypotheses(const std::vector<Model>& models, const PreparedScene& s
           Candidate c{ci, nearest[n].second, nearest[n].first, Eigen::Matrix4d::Identity()};
           c.pose.topLeftCorner<3, 3>() = r;
           c.pose.topRightCorner<3, 1>() = clusters[ci].centroid - r * view_centroid;
+          candidates.push_back(c);
+        }
+        if (model.view_descriptor != GlobalDescriptorType::kCvfh) continue;
+        // CVFH: also the pose of the matched regions, which stays right when
+        // occlusion moves the cluster's centroid: the line of sight to the
+        // view's region onto the line of sight to the cluster's, and its
+        // normal onto theirs (8 rolls about the line of sight when a normal
+        // runs within 15 degrees of it).
+        const auto [j, col] = pair[v];
+        const Eigen::Vector3d cm = model.view_descriptor_centroids.col(col).cast<double>();
+        const Eigen::Vector3d nm = model.view_descriptor_normals.col(col).cast<double>();
+        const Eigen::Vector3d cs = mine.centroids.col(j).cast<double>();
+        const Eigen::Vector3d ns = mine.normals.col(j).cast<double>();
+        const Eigen::Vector3d sm = (cm - view.camera).normalized();
+        const Eigen::Vector3d ss = (cs - viewpoint_local).normalized();
+        const Eigen::Vector3d pm = nm - nm.dot(sm) * sm, ps = ns - ns.dot(ss) * ss;
+        std::vector<Eigen::Matrix3d> turns;
+        constexpr double kMinSine = 0.26;
+        if (pm.norm() > kMinSine && ps.norm() > kMinSine) {
+          Eigen::Matrix3d a, b;
+          a << sm, pm.normalized(), sm.cross(pm.normalized());
+          b << ss, ps.normalized(), ss.cross(ps.normalized());
+          turns.push_back(b * a.transpose());
+        } else {
+          const Eigen::Matrix3d base = Eigen::Quaterniond::FromTwoVectors(sm, ss).toRotationMatrix();
+          for (int r = 0; r < 8; ++r) {
+            turns.push_back(Eigen::AngleAxisd(r * M_PI / 4, ss).toRotationMatrix() * base);
+          }
+        }
+        for (const Eigen::Matrix3d& r : turns) {
+          Candidate c{ci, v, nearest[n].first, Eigen::Matrix4d::Identity()};
+          c.pose.topLeftCorner<3, 3>() = r;
+          c.pose.topRightCorner<3, 1>() = cs - r * cm;
           candidates.push_back(c);
         }
       }
@@ -955,20 +1000,36 @@ Status BuildModelViews(Model* model, const ViewOptions& views, GlobalDescriptorT
   PERCEPT_ASSIGN_OR_RETURN(model->views,
                            RenderViews(model->surface, centroid_local, model->diameter, views));
   const size_t n = model->views.size();
+  model->view_options = views;
   model->view_descriptor = type;
-  model->view_descriptors.setZero(GlobalDescriptorSize(type), static_cast<Eigen::Index>(n));
   model->view_valid.assign(n, 0);
+  std::vector<GlobalDescriptors> per_view(n);
   PERCEPT_RETURN_IF_ERROR(ParallelFor(n, ResolveThreads(threads, n), [&](size_t v, int) {
     const ModelView& view = model->views[v];
-    StatusOr<Eigen::VectorXf> d =
+    StatusOr<GlobalDescriptors> d =
         DescribeGlobally(ViewCloud(model->surface, view), type, view.camera, model->options.voxel);
-    if (d.ok()) {
-      model->view_descriptors.col(static_cast<Eigen::Index>(v)) = *d;
+    if (d.ok() && d->values.cols() > 0) {
+      per_view[v] = std::move(d).value();
       model->view_valid[v] = 1;
     }
     return Status::Ok();
   }));
-  if (std::find(model->view_valid.begin(), model->view_valid.end(), 1) == model->view_valid.end()) {
+  Eigen::Index columns = 0;
+  for (const GlobalDescriptors& d : per_view) columns += d.values.cols();
+  model->view_descriptors.setZero(GlobalDescriptorSize(type), columns);
+  model->view_descriptor_centroids.setZero(3, columns);
+  model->view_descriptor_normals.setZero(3, columns);
+  model->view_descriptor_view.clear();
+  for (size_t v = 0; v < n; ++v) {
+    for (Eigen::Index j = 0; j < per_view[v].values.cols(); ++j) {
+      const auto col = static_cast<Eigen::Index>(model->view_descriptor_view.size());
+      model->view_descriptors.col(col) = per_view[v].values.col(j);
+      model->view_descriptor_centroids.col(col) = per_view[v].centroids.col(j);
+      model->view_descriptor_normals.col(col) = per_view[v].normals.col(j);
+      model->view_descriptor_view.push_back(static_cast<int>(v));
+    }
+  }
+  if (columns == 0) {
     return FailedPrecondition("model '" + model->name + "': none of its " + std::to_string(n) +
                               " views could be described (too few points per view?)");
   }

@@ -56,8 +56,8 @@ Status Run(pipeline::StageContext& ctx) {
   }
   recognition3d::RecognitionOptions ro;
   if (p["method"] == "global") {
-    // Segmentation first: every model's views are rendered and described
-    // here (a library holds the local descriptors only).
+    // Segmentation first: every model's views, from the library when it
+    // holds them, else rendered and described here.
     ro.strategy = recognition3d::RecognitionOptions::Strategy::kGlobal;
     ro.global_candidates = static_cast<int>(p["global_candidates"]);
     if (p["orientation"] == "outward") {
@@ -70,6 +70,9 @@ Status Run(pipeline::StageContext& ctx) {
     PERCEPT_ASSIGN_OR_RETURN(const recognition3d::GlobalDescriptorType type,
                              recognition3d::GlobalDescriptorTypeFromName(p["global_descriptor"]));
     for (recognition3d::Model& m : models) {
+      PERCEPT_RETURN_IF_ERROR(
+          recognition3d::CheckLibraryViews(m, type, vo).WithContext(models_path));
+      if (!m.views.empty()) continue;
       PERCEPT_RETURN_IF_ERROR(recognition3d::BuildModelViews(&m, vo, type, ctx.threads()));
     }
   }
@@ -128,7 +131,7 @@ pipeline::StageDef Recognize3dStage() {
   pipeline::StageDef def;
   def.type = "recognize_3d";
   def.module = "recognition3d";
-  def.version = 3;  // 2: method global; 3: the scene at the model voxel, our SHOT
+  def.version = 3;  // 2: method global; 3: the scene at the model voxel, our SHOT, CVFH
   def.summary =
       "rigid models in a scene cloud: keypoints and local descriptors (or segmentation and "
       "global descriptors against rendered views), ICP poses, hypothesis verification";
@@ -175,8 +178,9 @@ pipeline::StageDef Recognize3dStage() {
       ParamSpec::Enum("method", "local", {"local", "global"}).Doc(
           "local: keypoints and local descriptors; global: segmentation first (table plane, "
           "clusters above it), one global descriptor per cluster against rendered model views"),
-      ParamSpec::Enum("global_descriptor", "vfh", {"vfh", "esf"}).Doc(
-          "method global: the cluster descriptor, VFH (308 bins) or ESF (640)"),
+      ParamSpec::Enum("global_descriptor", "vfh", {"vfh", "esf", "cvfh"}).Doc(
+          "method global: the cluster descriptor, VFH (308 bins), ESF (640) or CVFH (308 per "
+          "smooth region)"),
       ParamSpec::Int("view_subdivisions", 1).Range(0, 3).Doc(
           "method global: views on an icosahedron subdivided this often (0: 12, 1: 42, 2: 162)"),
       ParamSpec::Int("global_candidates", 8).Range(1, 100).Doc(

@@ -14,7 +14,16 @@
 //        (src/esf.cc): PCL's ESFEstimation seeds the C library's global
 //        rand() from the clock, so its results change from run to run and
 //        race between threads; ours is seeded.
-// (CVFH is not built yet.)
+//   cvfh clustered viewpoint feature histogram (Aldoma et al. 2011): the
+//        cloud cut into smooth regions (region growing over normals within
+//        0.125 rad, points of curvature above 0.03 left out, regions of at
+//        least 50 points), and one 308-bin VFH per region, taken about that
+//        region's centroid and mean normal and with the size component:
+//        several descriptors per cloud, so that a region the scene still
+//        shows is described as in the full view whatever occludes the rest.
+//        Through PCL's CVFHEstimation (bins normalised), lengths of 3 `voxel`
+//        (its region growing and normals); the curvature is our surface
+//        variation over that radius.
 //
 // Views: a camera on each vertex of an icosahedron subdivided
 // `subdivisions` times (12, 42, 162 ... viewpoints) at `distance` model
@@ -34,19 +43,34 @@
 
 namespace percept::recognition3d {
 
-enum class GlobalDescriptorType { kVfh, kEsf };
+enum class GlobalDescriptorType { kVfh, kEsf, kCvfh };
 
-// "vfh", "esf". InvalidArgument naming the accepted names otherwise.
+// "vfh", "esf", "cvfh". InvalidArgument naming the accepted names otherwise.
 StatusOr<GlobalDescriptorType> GlobalDescriptorTypeFromName(const std::string& name);
 const char* GlobalDescriptorTypeName(GlobalDescriptorType type);
-int GlobalDescriptorSize(GlobalDescriptorType type);  // 308, 640
+int GlobalDescriptorSize(GlobalDescriptorType type);  // 308, 640, 308
 
 // One descriptor of the whole `cloud` (VFH needs its normals and the
 // viewpoint, in the cloud's local coordinates; ESF uses neither).
 // FailedPrecondition for fewer than 10 points or a histogram that is not
-// finite.
+// finite; InvalidArgument for CVFH, which gives several.
 StatusOr<Eigen::VectorXf> ComputeGlobalDescriptor(const PointSet& cloud, GlobalDescriptorType type,
                                                   const Eigen::Vector3d& viewpoint);
+
+// A cloud's descriptors, one per column, each with the point and normal it
+// is taken about: the cloud's centroid and mean normal (ESF: a zero normal),
+// or for CVFH its region's (cloud coordinates).
+struct GlobalDescriptors {
+  Eigen::MatrixXf values;
+  Eigen::Matrix3Xf centroids;
+  Eigen::Matrix3Xf normals;
+};
+
+// One descriptor for VFH and ESF, one per smooth region for CVFH (whose
+// lengths follow `voxel`, the cloud's sampling, > 0). FailedPrecondition as
+// above, or when no region gives a finite histogram.
+StatusOr<GlobalDescriptors> ComputeGlobalDescriptors(const PointSet& cloud, GlobalDescriptorType type,
+                                                     const Eigen::Vector3d& viewpoint, double voxel);
 
 struct ViewOptions {
   int subdivisions = 1;          // 0: 12 views, 1: 42, 2: 162

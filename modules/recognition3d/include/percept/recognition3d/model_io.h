@@ -21,9 +21,15 @@
 //                    diameter, centroid xyz, origin xyz (f64); u64 points,
 //                    positions (f64 x 3), normals (f32 x 3); u64 keypoints
 //                    (i32 each); u32 bins, valid flags (u8), values (f32),
-//                    u32 frame rows (9 or 0) and the frames (f32). Readers
-//                    refuse another version, and name the byte offset of a
-//                    truncated or inconsistent record.
+//                    u32 frame rows (9 or 0) and the frames (f32); u32 views
+//                    (0: none), and when there are some: the global
+//                    descriptor (u32), subdivisions (i32), distance and
+//                    pixel (f64); per view its cam_from_model (16 f64,
+//                    column major), camera (3 f64), valid flag (u8), u64
+//                    visible points (i32 each); u32 bins, u64 descriptor
+//                    columns, each column's view (i32), the values, the
+//                    centroids and the normals (f32). Readers refuse another version, and name the
+//                    byte offset of a truncated or inconsistent record.
 #pragma once
 
 #include <cstdint>
@@ -61,9 +67,14 @@ StatusOr<std::vector<Model>> BuildModels(const std::vector<std::string>& files, 
 // how to rebuild.
 Status CheckLibraryModel(const Model& model, const ModelOptions& requested);
 
+// OK when the library model holds no views (the global strategy renders
+// them) or views of `type` rendered with `views.subdivisions`; otherwise
+// FailedPrecondition saying how to rebuild.
+Status CheckLibraryViews(const Model& model, GlobalDescriptorType type, const ViewOptions& views);
+
 nlohmann::json DetectionsJson(const RecognitionResult& result, const std::vector<Model>& models);
 
-constexpr uint32_t kModelLibraryVersion = 1;
+constexpr uint32_t kModelLibraryVersion = 2;  // 2: views
 
 Status WriteModelLibrary(const std::string& path, const std::vector<Model>& models);
 StatusOr<std::vector<Model>> ReadModelLibrary(const std::string& path);

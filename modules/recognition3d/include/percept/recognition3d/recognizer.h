@@ -90,10 +90,17 @@ struct Model {
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();  // of the surface, model coordinates
   ModelOptions options;        // with every 0 resolved
   // The global strategy's (BuildModelViews): partial views rendered around
-  // the model and one global descriptor per view (a column each; views too
-  // small to describe are flagged invalid).
+  // the model with `view_options`, and their global descriptors, a column
+  // each: one per view for VFH and ESF, one per smooth region for CVFH;
+  // view_descriptor_view names each column's view, and the centroids and
+  // normals the point (model local coordinates) and normal each column is
+  // taken about. Views too small to describe have no column and are
+  // flagged invalid.
   std::vector<ModelView> views;
+  ViewOptions view_options;
   Eigen::MatrixXf view_descriptors;
+  std::vector<int> view_descriptor_view;
+  Eigen::Matrix3Xf view_descriptor_centroids, view_descriptor_normals;
   std::vector<char> view_valid;
   GlobalDescriptorType view_descriptor = GlobalDescriptorType::kVfh;
 };
