@@ -215,6 +215,16 @@ TEST(Keypoints, RepeatabilityOfUniformSamplingUnderAShift) {
   EXPECT_EQ(none.repeated, 0u);
 }
 
+// Uniform-sampling keypoints of `points` in cells of `radius` (empty, with
+// the failure reported, when detection fails).
+std::vector<int> UniformKeypoints(const PointSet& points, double radius) {
+  KeypointOptions ko;
+  ko.radius = radius;
+  auto kp = DetectKeypoints(points, ko);
+  EXPECT_TRUE(kp.ok()) << kp.status().ToString();
+  return kp.ok() ? *kp : std::vector<int>{};
+}
+
 class Invariance : public ::testing::TestWithParam<DescriptorType> {};
 
 // Points on an ellipsoid (semi-axes 0.1, 0.07, 0.05 m) with exact normals:
@@ -239,24 +249,22 @@ PointSet Ellipsoid(size_t n, uint64_t seed) {
 
 TEST_P(Invariance, DescriptorsOfARigidCopyAgree) {
   PointSet points = Ellipsoid(20000, 6);
-  KeypointOptions ko;
-  ko.radius = 0.02;
-  auto kp = DetectKeypoints(points, ko);
-  ASSERT_TRUE(kp.ok());
+  const std::vector<int> kp = UniformKeypoints(points, 0.02);
+  ASSERT_FALSE(kp.empty());
   const Eigen::Matrix4d m = Pose(0.7, -0.4, 2.1, {0.3, -1.2, 0.8});
   const PointSet moved = Transformed(points, m);
   DescriptorOptions o;
   o.type = GetParam();
   // PFH is quadratic in the neighbours (80 s at 4 cm here): a smaller radius.
   o.radius = GetParam() == DescriptorType::kPfh ? 0.015 : 0.04;
-  auto a = ComputeDescriptors(points, *kp, o);
-  auto b = ComputeDescriptors(moved, *kp, o);
+  auto a = ComputeDescriptors(points, kp, o);
+  auto b = ComputeDescriptors(moved, kp, o);
   ASSERT_TRUE(a.ok()) << a.status().ToString();
   ASSERT_TRUE(b.ok()) << b.status().ToString();
   ASSERT_EQ(a->values.rows(), DescriptorSize(o));
   size_t compared = 0;
   double worst = 0;
-  for (size_t k = 0; k < kp->size(); ++k) {
+  for (size_t k = 0; k < kp.size(); ++k) {
     ASSERT_EQ(a->valid[k], b->valid[k]) << k;
     if (!a->valid[k]) continue;
     ++compared;
@@ -269,7 +277,7 @@ TEST_P(Invariance, DescriptorsOfARigidCopyAgree) {
                                     .maxCoeff() /
                                 scale);
   }
-  EXPECT_GT(compared, kp->size() / 2);
+  EXPECT_GT(compared, kp.size() / 2);
   std::printf("%s: %zu descriptors, largest difference %.3g\n", DescriptorTypeName(GetParam()),
               compared, worst);
   EXPECT_LT(worst, 1e-4);
@@ -297,19 +305,17 @@ TEST(Descriptors, OurShotIsPclsShot) {
     ASSERT_TRUE(cloud::EstimateNormals(&noisy, no).ok());
   }
   for (const PointSet& points : {Ellipsoid(20000, 6), noisy}) {
-    KeypointOptions ko;
-    ko.radius = 0.01;
-    auto kp = DetectKeypoints(points, ko);
-    ASSERT_TRUE(kp.ok());
+    const std::vector<int> kp = UniformKeypoints(points, 0.01);
+    ASSERT_FALSE(kp.empty());
     DescriptorOptions o;
     o.radius = 0.03;
-    auto ours = ComputeDescriptors(points, *kp, o);
+    auto ours = ComputeDescriptors(points, kp, o);
     o.pcl_shot = true;
-    auto pcl = ComputeDescriptors(points, *kp, o);
+    auto pcl = ComputeDescriptors(points, kp, o);
     ASSERT_TRUE(ours.ok() && pcl.ok());
     size_t compared = 0, differ = 0;
     double worst_frame = 0, worst_bin = 0;
-    for (size_t k = 0; k < kp->size(); ++k) {
+    for (size_t k = 0; k < kp.size(); ++k) {
       const auto c = static_cast<Eigen::Index>(k);
       EXPECT_EQ(ours->valid[k], pcl->valid[k]) << k;
       if (!ours->valid[k] || !pcl->valid[k]) continue;
@@ -328,7 +334,7 @@ TEST(Descriptors, OurShotIsPclsShot) {
     std::printf("SHOT ours vs PCL: %zu keypoints compared, %zu frames differ, largest frame "
                 "difference %.3g, largest bin difference %.3g\n",
                 compared, differ, worst_frame, worst_bin);
-    EXPECT_GT(compared, kp->size() * 9 / 10);
+    EXPECT_GT(compared, kp.size() * 9 / 10);
     EXPECT_LE(differ, compared / 100);
     EXPECT_LT(worst_frame, 1e-4);
     EXPECT_LT(worst_bin, 1e-4);
@@ -337,13 +343,11 @@ TEST(Descriptors, OurShotIsPclsShot) {
 
 TEST(Descriptors, MatchingACopyFindsItself) {
   const PointSet points = cloud::SampleMesh(ObjectMesh(), 15000, 7);
-  KeypointOptions ko;
-  ko.radius = 0.02;
-  auto kp = DetectKeypoints(points, ko);
-  ASSERT_TRUE(kp.ok());
+  const std::vector<int> kp = UniformKeypoints(points, 0.02);
+  ASSERT_FALSE(kp.empty());
   DescriptorOptions o;
   o.radius = 0.04;
-  auto d = ComputeDescriptors(points, *kp, o);
+  auto d = ComputeDescriptors(points, kp, o);
   ASSERT_TRUE(d.ok());
   auto matches = MatchDescriptors(*d, *d, MatchOptions{});
   ASSERT_TRUE(matches.ok());
