@@ -167,7 +167,7 @@ pipeline::StageDef Descriptors3dStage() {
   pipeline::StageDef def;
   def.type = "descriptors_3d";
   def.module = "recognition3d";
-  def.version = 1;
+  def.version = 2;  // 2: our SHOT (PCL's within 1e-6)
   def.summary = "Local 3D descriptors at keypoints: SHOT, FPFH, spin images, PFH or 3D shape context";
   def.params = {
       ParamSpec::Enum("descriptor", "shot", {"shot", "fpfh", "spin", "pfh", "3dsc"}).Doc(
