@@ -485,6 +485,10 @@ int main(int argc, char** argv) {
   recognize->add_option("--global-descriptor", recognize_args.global_descriptor,
                         "--method global: vfh, esf or cvfh")
       ->check(CLI::IsMember({"vfh", "esf", "cvfh"}));
+  recognize->add_option("--view-subdivisions", recognize_args.view_subdivisions,
+                        "--method global: views on an icosahedron subdivided this often (0: 12, "
+                        "1: 42, 2: 162); a library's views must agree")
+      ->check(CLI::Range(0, 3));
   recognize->add_option("--grouping", recognize_args.grouping,
                         "--method local: consistency (geometric) or hough (votes in SHOT's frames)")
       ->check(CLI::IsMember({"consistency", "hough"}));

@@ -14,7 +14,8 @@ struct RecognizeArgs {
   std::string models;                 // model file or folder
   std::string out;                    // folder; required
   std::string method = "local";       // local or global (segmentation first)
-  std::string global_descriptor = "vfh";  // global: vfh or esf
+  std::string global_descriptor = "vfh";  // global: vfh, esf or cvfh
+  int view_subdivisions = 1;              // global: views on a subdivided icosahedron
   std::string grouping = "consistency";   // local: consistency or hough (SHOT)
   std::string keypoints = "uniform";  // uniform, iss
   std::string descriptor = "shot";    // shot, fpfh, spin

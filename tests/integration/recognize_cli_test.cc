@@ -119,6 +119,13 @@ TEST(RecognizeCli, Train3dLibraryIsUsedAndCheckedByRecognize) {
   EXPECT_EQ(r.exit_code, 1) << r.err;
   EXPECT_NE(r.err.find("--global-descriptor vfh"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir + "/global2/detections.json"));
+  // Or of another subdivision (the library's 42 views, 12 asked).
+  r = RunPercept({"recognize", "--scene", kMilk + "/milk_cartoon_all_small_clorox.pcd", "--models",
+                  dir + "/milk.r3d", "--method", "global", "--global-descriptor", "cvfh",
+                  "--view-subdivisions", "0", "--out", dir + "/global3"});
+  EXPECT_EQ(r.exit_code, 1) << r.err;
+  EXPECT_NE(r.err.find("(subdivisions 1), not the requested cvfh (subdivisions 0)"), std::string::npos)
+      << r.err;
   // The library holds SHOT descriptors: asking for FPFH is refused.
   r = RunPercept({"recognize", "--scene", kMilk + "/milk_cartoon_all_small_clorox.pcd", "--models",
                   dir + "/milk.r3d", "--descriptor", "fpfh", "--out", dir + "/out2"});
