@@ -45,7 +45,8 @@ struct Train3dArgs {
 // keypoints, descriptors, and unless --global-descriptor none the rendered
 // views with their global descriptors) and writes the versioned library that `percept
 // recognize --models LIB` reads. Exit 2 for usage errors, 1 for a model that
-// cannot be built or an unwritable output.
+// cannot be built or an unwritable output; a model whose views cannot be
+// described is stored without views, with a warning.
 int RunTrain3d(const Train3dArgs& args);
 
 std::string RecognizeConfigYaml(const RecognizeArgs& args, std::string* error);
