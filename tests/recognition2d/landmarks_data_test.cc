@@ -72,8 +72,10 @@ Errors Evaluate(const LandmarkModel& model, const std::vector<TrainingFace>& tes
 
 // Measured 2026-12-13 (median m_e on the 337 AFW crops, trained on the 870
 // HELEN crops): c-CSM 0.090, PSM 0.110, ASM-like 0.119; 2026-12-23: SDM
-// 0.0445 with 7.7% of faces above 0.1. The margins below leave ~10% for
-// thread scheduling and library versions.
+// 0.0445 with 7.7% of faces above 0.1; 2026-12-24, with Haar run on an
+// area-averaged copy (68 faces not found instead of 83): SDM 0.0438 and
+// 6.2%, c-CSM 0.0919, PSM 0.1091, ASM-like 0.1155. The margins below leave
+// ~10% for thread scheduling and library versions.
 TEST(Landmarks, RegressionBeatsCascadeWhichBeatsMrfOnlyAndAsmOnAfwCrops) {
   const std::string train_dir = kData + "/faces-helen-train-crops";
   const std::string test_dir = kData + "/faces-afw-crops";
@@ -104,8 +106,8 @@ TEST(Landmarks, RegressionBeatsCascadeWhichBeatsMrfOnlyAndAsmOnAfwCrops) {
     results[method] = e;
   }
   const Errors& sdm = results[LandmarkMethod::kRegression];
-  EXPECT_LT(sdm.Median(), 0.049);  // the goal is 0.04: not reached yet
-  EXPECT_LT(sdm.Failures(0.1), 0.10);
+  EXPECT_LT(sdm.Median(), 0.048);  // the goal is 0.04: not reached yet
+  EXPECT_LT(sdm.Failures(0.1), 0.08);  // measured 6.2%
   EXPECT_LT(sdm.Median(), results[LandmarkMethod::kCascade].Median());
   const Errors& ccsm = results[LandmarkMethod::kCascade];
   EXPECT_LT(ccsm.Median(), 0.10);
@@ -114,7 +116,7 @@ TEST(Landmarks, RegressionBeatsCascadeWhichBeatsMrfOnlyAndAsmOnAfwCrops) {
   EXPECT_LT(ccsm.Median(), results[LandmarkMethod::kPsm].Median());
   EXPECT_LT(ccsm.Median(), results[LandmarkMethod::kAsm].Median());
   // Haar misses profile faces; those start from the crop protocol's box.
-  EXPECT_LT(ccsm.no_face, 120);
+  EXPECT_LT(ccsm.no_face, 80);  // measured 68
 }
 
 }  // namespace

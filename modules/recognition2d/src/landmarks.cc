@@ -94,10 +94,20 @@ StatusOr<std::vector<Box>> DetectFacesGrey(const cv::Mat& grey, const std::strin
   cv::Mat eq;
   cv::equalizeHist(grey, eq);
   std::vector<cv::Rect> rects;
+  // Faces from an eighth of the shorter side up, searched on an
+  // area-averaged copy scaled so that such a face spans 18 pixels: faster,
+  // and Haar finds more faces there than at full resolution (761 against
+  // 743 of the 870 HELEN training crops; 751 at 12 px, 763 at 15, 757 at
+  // 20, 755 at 24).
   const int min_side = std::max(24, std::min(grey.cols, grey.rows) / 8);
-  cascade.detectMultiScale(eq, rects, 1.1, 3, 0, cv::Size(min_side, min_side));
+  const double scale = 18.0 / min_side;
+  cv::Mat small = eq;
+  if (scale < 1) cv::resize(eq, small, cv::Size(), scale, scale, cv::INTER_AREA);
+  const int side = scale < 1 ? static_cast<int>(std::lround(min_side * scale)) : min_side;
+  cascade.detectMultiScale(small, rects, 1.1, 3, 0, cv::Size(side, side));
+  const double back = scale < 1 ? 1.0 / scale : 1.0;
   std::vector<Box> boxes;
-  for (const cv::Rect& r : rects) boxes.push_back({double(r.x), double(r.y), double(r.x + r.width), double(r.y + r.height)});
+  for (const cv::Rect& r : rects) boxes.push_back({r.x * back, r.y * back, (r.x + r.width) * back, (r.y + r.height) * back});
   std::sort(boxes.begin(), boxes.end(), [](const Box& a, const Box& b) { return a.area() > b.area(); });
   return boxes;
 }

@@ -110,7 +110,7 @@ pipeline::StageDef Landmarks2dStage() {
   pipeline::StageDef def;
   def.type = "landmarks_2d";
   def.module = "recognition2d";
-  def.version = 1;
+  def.version = 2;  // 2: Haar on an area-averaged copy
   def.summary = "Locates facial landmarks (68 points) with a deformable landmark model";
   def.params = {
       ParamSpec::Path("model", pipeline::PathKind::kExistingFile)
