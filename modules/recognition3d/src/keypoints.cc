@@ -267,6 +267,21 @@ StatusOr<std::vector<int>> DetectKeypoints(const PointSet& cloud, const Keypoint
   return IssKeypoints(cloud, options);
 }
 
+double SurfaceVariation(const Eigen::Matrix3Xd& points, const std::vector<int>& neighbours) {
+  if (neighbours.size() < 3) return 0;
+  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+  for (int j : neighbours) mean += points.col(j);
+  mean /= static_cast<double>(neighbours.size());
+  Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+  for (int j : neighbours) {
+    const Eigen::Vector3d d = points.col(j) - mean;
+    scatter += d * d.transpose();
+  }
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(scatter, Eigen::EigenvaluesOnly);
+  const double sum = eig.eigenvalues().sum();
+  return sum > 0 ? eig.eigenvalues()(0) / sum : 0.0;
+}
+
 StatusOr<std::vector<int>> DropFlatKeypoints(const PointSet& cloud, const std::vector<int>& keypoints,
                                              double radius, double min_variation, int threads) {
   if (!(radius > 0) || !(min_variation >= 0)) {
@@ -280,20 +295,9 @@ StatusOr<std::vector<int>> DropFlatKeypoints(const PointSet& cloud, const std::v
   std::vector<std::vector<double>> d2(static_cast<size_t>(workers));
   std::vector<char> keep(keypoints.size(), 0);
   PERCEPT_RETURN_IF_ERROR(ParallelFor(keypoints.size(), workers, [&](size_t k, int w) {
-    const Eigen::Vector3d p = cloud.positions.col(keypoints[k]);
-    tree.Radius(p, radius, &idx[w], &d2[w]);
-    if (idx[w].size() < 3) return Status::Ok();
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    for (int j : idx[w]) mean += cloud.positions.col(j);
-    mean /= static_cast<double>(idx[w].size());
-    Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
-    for (int j : idx[w]) {
-      const Eigen::Vector3d d = cloud.positions.col(j) - mean;
-      scatter += d * d.transpose();
-    }
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(scatter, Eigen::EigenvaluesOnly);
-    const double sum = eig.eigenvalues().sum();
-    keep[k] = sum > 0 && eig.eigenvalues()(0) / sum >= min_variation;
+    tree.Radius(cloud.positions.col(keypoints[k]), radius, &idx[w], &d2[w]);
+    // min_variation > 0 here: a degenerate neighbourhood (variation 0) is dropped.
+    keep[k] = SurfaceVariation(cloud.positions, idx[w]) >= min_variation;
     return Status::Ok();
   }));
   std::vector<int> out;

@@ -2,8 +2,6 @@
 // normalised bins, no size component), CVFH through PCL (CVFHEstimation; the
 // only translation unit that includes PCL's VFH and CVFH headers) and our
 // ESF (esf.cc).
-#include <Eigen/Eigenvalues>
-
 #include <cmath>
 #include <string>
 #include <vector>
@@ -17,6 +15,7 @@
 #include "pcl_descriptors.h"
 #include "percept/cloud/kdtree.h"
 #include "percept/recognition3d/global.h"
+#include "percept/recognition3d/keypoints.h"
 
 namespace percept::recognition3d {
 namespace {
@@ -38,21 +37,7 @@ StatusOr<GlobalDescriptors> Cvfh(const PointSet& cloud, const Eigen::Vector3d& v
   std::vector<double> d2;
   for (size_t i = 0; i < cloud.size(); ++i) {
     tree.Radius(cloud.positions.col(static_cast<Eigen::Index>(i)), radius, &idx, &d2);
-    float curvature = 0;
-    if (idx.size() >= 3) {
-      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-      for (int j : idx) mean += cloud.positions.col(j);
-      mean /= static_cast<double>(idx.size());
-      Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
-      for (int j : idx) {
-        const Eigen::Vector3d d = cloud.positions.col(j) - mean;
-        scatter += d * d.transpose();
-      }
-      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(scatter, Eigen::EigenvaluesOnly);
-      const double sum = eig.eigenvalues().sum();
-      if (sum > 0) curvature = static_cast<float>(eig.eigenvalues()(0) / sum);
-    }
-    (*normals)[i].curvature = curvature;
+    (*normals)[i].curvature = static_cast<float>(SurfaceVariation(cloud.positions, idx));
   }
   pcl::CVFHEstimation<pcl::PointXYZ, pcl::Normal, pcl::VFHSignature308> cvfh;
   cvfh.setInputCloud(points);

@@ -63,6 +63,12 @@ struct KeypointOptions {
 // Indices of the keypoints, ascending. Non-finite points are never chosen.
 StatusOr<std::vector<int>> DetectKeypoints(const PointSet& cloud, const KeypointOptions& options);
 
+// The surface variation l3 / (l1 + l2 + l3) of the scatter of
+// points.col(j), j in `neighbours`, about their mean (scatter eigenvalues,
+// l3 the smallest): 0 on a plane, 1/3 for isotropic scatter; 0 with fewer
+// than 3 points or no spread.
+double SurfaceVariation(const Eigen::Matrix3Xd& points, const std::vector<int>& neighbours);
+
 // The keypoints whose neighbourhood within `radius` is not flat: its
 // surface variation l3 / (l1 + l2 + l3) (scatter eigenvalues) is at least
 // `min_variation`. A patch of a plane matches every plane, so descriptors
