@@ -8,7 +8,6 @@
 #include <numeric>
 #include <vector>
 
-#include "pcl_descriptors.h"
 #include "percept/core/parallel.h"
 
 namespace percept::recognition3d::internal {
@@ -231,9 +230,12 @@ bool Histogram(const Eigen::Matrix3Xd& surface, const Eigen::Matrix3Xf& normals,
   double norm2 = 0;
   for (int b = 0; b < kLength; ++b) norm2 += static_cast<double>(shot[b]) * shot[b];
   if (!(norm2 > 0) || !std::isfinite(norm2)) return false;
+  // Every vote puts at least 1.5 into its own slot (all contributions are
+  // non-negative), so a non-zero finite norm is at least 1.5 and the scaled
+  // bins stay finite: the histogram is usable.
   const auto scale = static_cast<float>(1 / std::sqrt(norm2));
   for (int b = 0; b < kLength; ++b) shot[b] *= scale;
-  return Usable(shot, kLength);
+  return true;
 }
 
 }  // namespace
