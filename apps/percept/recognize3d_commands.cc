@@ -65,12 +65,6 @@ int RunTrain3d(const Train3dArgs& args) {
       if (Status s = recognition3d::BuildModelViews(&m, views, *type, args.threads); !s.ok()) {
         std::cerr << "percept train-3d: warning: no views stored for '" << m.name
                   << "': " << s.message() << "\n";
-        m.views.clear();
-        m.view_valid.clear();
-        m.view_descriptor_view.clear();
-        m.view_descriptors.resize(0, 0);
-        m.view_descriptor_centroids.resize(3, 0);
-        m.view_descriptor_normals.resize(3, 0);
       }
     }
   }

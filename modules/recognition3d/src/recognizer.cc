@@ -996,26 +996,29 @@ StatusOr<Model> BuildModel(const std::string& name, const PointSet& points,
 
 Status BuildModelViews(Model* model, const ViewOptions& views, GlobalDescriptorType type,
                        int threads) {
+  // Built aside and moved in at the end: a failure leaves the model as it was.
   const Eigen::Vector3d centroid_local = model->centroid - model->surface.origin;
-  PERCEPT_ASSIGN_OR_RETURN(model->views,
+  PERCEPT_ASSIGN_OR_RETURN(std::vector<ModelView> rendered,
                            RenderViews(model->surface, centroid_local, model->diameter, views));
-  const size_t n = model->views.size();
-  model->view_options = views;
-  model->view_descriptor = type;
-  model->view_valid.assign(n, 0);
+  const size_t n = rendered.size();
+  std::vector<char> valid(n, 0);
   std::vector<GlobalDescriptors> per_view(n);
   PERCEPT_RETURN_IF_ERROR(ParallelFor(n, ResolveThreads(threads, n), [&](size_t v, int) {
-    const ModelView& view = model->views[v];
+    const ModelView& view = rendered[v];
     StatusOr<GlobalDescriptors> d =
         DescribeGlobally(ViewCloud(model->surface, view), type, view.camera, model->options.voxel);
     if (d.ok() && d->values.cols() > 0) {
       per_view[v] = std::move(d).value();
-      model->view_valid[v] = 1;
+      valid[v] = 1;
     }
     return Status::Ok();
   }));
   Eigen::Index columns = 0;
   for (const GlobalDescriptors& d : per_view) columns += d.values.cols();
+  if (columns == 0) {
+    return FailedPrecondition("model '" + model->name + "': none of its " + std::to_string(n) +
+                              " views could be described (too few points per view?)");
+  }
   model->view_descriptors.setZero(GlobalDescriptorSize(type), columns);
   model->view_descriptor_centroids.setZero(3, columns);
   model->view_descriptor_normals.setZero(3, columns);
@@ -1029,10 +1032,10 @@ Status BuildModelViews(Model* model, const ViewOptions& views, GlobalDescriptorT
       model->view_descriptor_view.push_back(static_cast<int>(v));
     }
   }
-  if (columns == 0) {
-    return FailedPrecondition("model '" + model->name + "': none of its " + std::to_string(n) +
-                              " views could be described (too few points per view?)");
-  }
+  model->views = std::move(rendered);
+  model->view_valid = std::move(valid);
+  model->view_options = views;
+  model->view_descriptor = type;
   return Status::Ok();
 }
 

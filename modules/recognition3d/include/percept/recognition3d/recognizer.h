@@ -116,7 +116,7 @@ StatusOr<Model> BuildModel(const std::string& name, const PointSet& points,
                            const ModelOptions& options);
 
 // Renders `model`'s views (on its surface, at its density) and describes
-// each; needed by the global strategy.
+// each; needed by the global strategy. On failure the model is unchanged.
 Status BuildModelViews(Model* model, const ViewOptions& views, GlobalDescriptorType type,
                        int threads = 0);
 
