@@ -232,12 +232,17 @@ int RunBa(const BaArgs& a) {
 
 }  // namespace
 
+// --threads, as every command that computes takes it.
+void AddThreadsOption(CLI::App* command, int* threads) {
+  command->add_option("--threads", *threads, "worker threads; 0 = all cores")
+      ->check(CLI::NonNegativeNumber);
+}
+
 // --workspace and --threads of the commands that run a generated pipeline.
 void AddGeneratedRunOptions(CLI::App* command, std::string* workspace, int* threads) {
   command->add_option("--workspace", *workspace,
                       "keep the run in this folder (default: a temporary folder, removed)");
-  command->add_option("--threads", *threads, "worker threads; 0 = all cores")
-      ->check(CLI::NonNegativeNumber);
+  AddThreadsOption(command, threads);
 }
 
 // A command that builds a pipeline (yaml), runs it in its workspace, then
@@ -266,7 +271,7 @@ int main(int argc, char** argv) {
   run->add_option("config", config_path, "the YAML pipeline")->required();
   run->add_option("--workspace", workspace, "workspace folder (overrides the config's)");
   run->add_option("--set", sets, "override a parameter: STAGE.KEY=VALUE (repeatable)");
-  run->add_option("--threads", threads, "worker threads; 0 = all cores")->check(CLI::NonNegativeNumber);
+  AddThreadsOption(run, &threads);
   run->add_flag("--force", force, "rerun every stage, ignoring the cache");
   run->add_option("--from", from, "rerun this entry and every later one");
   run->add_option("--only", only, "run only this entry (its inputs must exist)");
@@ -289,7 +294,7 @@ int main(int argc, char** argv) {
   auto* ba = app.add_subcommand("ba", "solve a Bundle-Adjustment-in-the-Large problem (text or .bz2)");
   ba->add_option("--bal", ba_args.bal, "the BAL problem file")->required();
   ba->add_option("--out", ba_args.out, "write the solved problem here (BAL text)");
-  ba->add_option("--threads", ba_args.threads, "worker threads; 0 = all cores")->check(CLI::NonNegativeNumber);
+  AddThreadsOption(ba, &ba_args.threads);
   ba->add_option("--max-iterations", ba_args.max_iterations, "iteration cap")->check(CLI::NonNegativeNumber);
   ba->add_option("--loss", ba_args.loss, "robust loss")
       ->check(CLI::IsMember({"trivial", "soft_l1", "huber", "cauchy"}));
@@ -313,8 +318,7 @@ int main(int argc, char** argv) {
   reconstruct->add_option("--ground-truth", rec_args.ground_truth,
                           "evaluate the cameras against this ground truth (Strecha folder, COLMAP "
                           "model or Middlebury *_par.txt)");
-  reconstruct->add_option("--threads", threads, "worker threads; 0 = all cores")
-      ->check(CLI::NonNegativeNumber);
+  AddThreadsOption(reconstruct, &threads);
   reconstruct->add_flag("--force", force, "rerun every stage, ignoring the cache");
 
   percept::app::AlignArgs align_args;
@@ -538,8 +542,7 @@ int main(int argc, char** argv) {
   train3d->add_option("--view-subdivisions", train3d_args.view_subdivisions,
                       "views on an icosahedron subdivided this often (0: 12, 1: 42, 2: 162)")
       ->check(CLI::Range(0, 3));
-  train3d->add_option("--threads", train3d_args.threads, "worker threads; 0 = all cores")
-      ->check(CLI::NonNegativeNumber);
+  AddThreadsOption(train3d, &train3d_args.threads);
 
   percept::app::TrainLandmarksArgs train_lm_args;
   auto* train_lm = app.add_subcommand(
@@ -550,8 +553,7 @@ int main(int argc, char** argv) {
                        "YAML of training options (method: sdm|ccsm|psm|asm, tree: mst|star|chain, patch, "
                        "final_iterations, salient_points, lambdas, validation_faces, face_cascade, "
                        "regression_stages, regression_cells, regression_grid, perturbations, ridges, mirror)");
-  train_lm->add_option("--threads", train_lm_args.threads, "worker threads; 0 = all cores")
-      ->check(CLI::NonNegativeNumber);
+  AddThreadsOption(train_lm, &train_lm_args.threads);
 
   percept::app::TrainPartsArgs train_parts_args;
   auto* train_parts = app.add_subcommand(
@@ -566,8 +568,7 @@ int main(int argc, char** argv) {
                           "YAML of training options (name, root_cells, part_cells, svm_c, mining_rounds, "
                           "random_negatives, hard_negatives, max_negative_side, min_threshold, "
                           "false_detections_per_image)");
-  train_parts->add_option("--threads", train_parts_args.threads, "worker threads; 0 = all cores")
-      ->check(CLI::NonNegativeNumber);
+  AddThreadsOption(train_parts, &train_parts_args.threads);
 
   try {
     app.parse(argc, argv);
