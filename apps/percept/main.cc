@@ -552,7 +552,8 @@ int main(int argc, char** argv) {
   train_lm->add_option("--config", train_lm_args.config,
                        "YAML of training options (method: sdm|ccsm|psm|asm, tree: mst|star|chain, patch, "
                        "final_iterations, salient_points, lambdas, validation_faces, face_cascade, "
-                       "regression_stages, regression_cells, regression_grid, perturbations, ridges, mirror)");
+                       "regression_stages, regression_cells, regression_grid, regression_folds, perturbations, "
+                       "ridges, mirror)");
   AddThreadsOption(train_lm, &train_lm_args.threads);
 
   percept::app::TrainPartsArgs train_parts_args;

@@ -170,8 +170,8 @@ Status ReadOptionsFile(const std::string& path, const std::vector<std::string>& 
 Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOptions* o) {
   const std::vector<std::string> keys = {"method", "tree", "patch", "final_iterations", "salient_points",
                                          "lambdas", "validation_faces", "face_cascade", "regression_stages",
-                                         "regression_cells", "regression_grid", "perturbations", "ridges",
-                                         "mirror"};
+                                         "regression_cells", "regression_grid", "regression_folds", "perturbations",
+                                         "ridges", "mirror"};
   return ReadOptionsFile(path, keys, [&](const std::string& key, const YAML::Node& v, const std::string& at) {
     if (key == "method") {
       StatusOr<recognition2d::LandmarkMethod> method =
@@ -214,6 +214,10 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
       o->regression_grid = v.as<int>();
       if (o->regression_grid < 1 || o->regression_grid > 6)
         return InvalidArgument(at + "regression_grid: expected 1 to 6 cells per side");
+    } else if (key == "regression_folds") {
+      o->regression_folds = v.as<int>();
+      if (o->regression_folds < 1 || o->regression_folds > 20)
+        return InvalidArgument(at + "regression_folds: expected 1 to 20");
     } else if (key == "mirror") {
       o->mirror = v.as<bool>();
     } else if (key == "ridges") {

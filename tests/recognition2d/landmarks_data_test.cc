@@ -106,8 +106,8 @@ TEST(Landmarks, RegressionBeatsCascadeWhichBeatsMrfOnlyAndAsmOnAfwCrops) {
     results[method] = e;
   }
   const Errors& sdm = results[LandmarkMethod::kRegression];
-  EXPECT_LT(sdm.Median(), 0.048);  // the goal is 0.04: not reached yet
-  EXPECT_LT(sdm.Failures(0.1), 0.08);  // measured 6.2%
+  EXPECT_LT(sdm.Median(), 0.047);  // measured 0.0434; the goal is 0.04: not reached yet
+  EXPECT_LT(sdm.Failures(0.1), 0.05);  // measured 3.6% (6.2% without regression folds)
   EXPECT_LT(sdm.Median(), results[LandmarkMethod::kCascade].Median());
   const Errors& ccsm = results[LandmarkMethod::kCascade];
   EXPECT_LT(ccsm.Median(), 0.10);

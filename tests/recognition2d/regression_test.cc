@@ -144,8 +144,10 @@ TEST(RegressionStage, LearnedStagesBringHeldOutStartsCloser) {
   std::vector<RegressionStage> stages(2);
   stages[0].cell = 10;
   stages[1].cell = 6;
-  for (RegressionStage& st : stages)
-    ASSERT_TRUE(internal::TrainRegressionStage(model, &st, &train, {0.01, 0.1, 1.0}, 170, 2).ok());
+  internal::RegressionTraining training;
+  training.ridges = {0.01, 0.1, 1.0};
+  training.first_validation_face = 170;
+  for (RegressionStage& st : stages) ASSERT_TRUE(internal::TrainRegressionStage(model, &st, &train, training, 2).ok());
   EXPECT_EQ(stages[0].features(), 10 * internal::PointFeatureSize(stages[0]));
   double before = 0, after = 0;
   for (int i = 200; i < 260; ++i) {
@@ -159,6 +161,52 @@ TEST(RegressionStage, LearnedStagesBringHeldOutStartsCloser) {
   std::printf("held-out mean point error: %.2f px -> %.2f px\n", before, after);
   EXPECT_GT(before, 4.0);
   EXPECT_LT(after, 0.4 * before);
+}
+
+// With folds, a stage is the same, but each training start moves by the stage
+// fitted without its face: further from the truth than the stage itself
+// moves it, as for a face it never saw.
+TEST(RegressionStage, FoldsKeepTheStageAndMoveStartsAsUnseenFaces) {
+  std::mt19937 rng(5);
+  LandmarkModel model;
+  model.canvas = 220;
+  model.shape.mean.resize(10, 2);
+  for (int i = 0; i < 10; ++i)
+    model.shape.mean.row(i) << 110 + 60 * std::cos(0.6 * i + 0.3), 110 + 50 * std::sin(0.6 * i + 0.3);
+  std::vector<SyntheticFace> faces;
+  for (int i = 0; i < 150; ++i) faces.push_back(MakeFace(model.shape.mean, &rng));
+  std::uniform_real_distribution<double> u(-1, 1);
+  std::vector<RegressionSample> samples;
+  for (int i = 0; i < 150; ++i)
+    for (int k = 0; k < 4; ++k) {
+      Shape s = faces[static_cast<size_t>(i)].truth;
+      s.rowwise() += Eigen::RowVector2d(8 * u(rng), 8 * u(rng));
+      samples.push_back({&faces[static_cast<size_t>(i)].grey, &faces[static_cast<size_t>(i)].truth, i, s});
+    }
+  auto moved_error = [](const std::vector<RegressionSample>& v) {
+    double e = 0;
+    for (const RegressionSample& s : v) e += (s.current - *s.truth).rowwise().norm().mean();
+    return e / static_cast<double>(v.size());
+  };
+  const double start = moved_error(samples);
+  // 10 x 32 features, fewer than the 600 starts (the primal form), and
+  // 10 x 72, more (the dual form).
+  for (int cells : {2, 3}) {
+    internal::RegressionTraining training;
+    training.ridges = {0.1};
+    RegressionStage plain, folded;
+    plain.cells = folded.cells = cells;
+    std::vector<RegressionSample> a = samples, b = samples;
+    ASSERT_TRUE(internal::TrainRegressionStage(model, &plain, &a, training, 2).ok());
+    training.folds = 5;
+    ASSERT_TRUE(internal::TrainRegressionStage(model, &folded, &b, training, 2).ok());
+    EXPECT_LT((plain.weights - folded.weights).norm(), 1e-6 * plain.weights.norm());
+    const double in_sample = moved_error(a), out_of_fold = moved_error(b);
+    std::printf("%d x %d cells: mean point error: start %.2f px, moved by the stage %.2f px, out of fold %.2f px\n",
+                cells, cells, start, in_sample, out_of_fold);
+    EXPECT_LT(out_of_fold, start);
+    EXPECT_GT(out_of_fold, in_sample * 1.02);
+  }
 }
 
 }  // namespace

@@ -551,15 +551,17 @@ Status TrainRegression(LandmarkModel* model, const std::vector<LoadedFace>& trai
         samples.push_back({faces[t].grey, faces[t].truth, faces[t].id, PlaceInBox(start, SquareBox(*faces[t].truth))});
     }
   }
-  const int first_validation = static_cast<int>(train.size()) -
-                               std::min<int>(options.validation_faces, static_cast<int>(train.size()) / 4);
+  internal::RegressionTraining training;
+  training.ridges = options.ridges;
+  training.first_validation_face = static_cast<int>(train.size()) -
+                                   std::min<int>(options.validation_faces, static_cast<int>(train.size()) / 4);
+  training.folds = options.regression_folds;
   const std::vector<int>& cells = options.regression_cells;
   for (int k = 0; k < stages; ++k) {
     RegressionStage stage;
     stage.cells = options.regression_grid;
     stage.cell = cells.empty() ? 10 : cells[std::min(static_cast<size_t>(k), cells.size() - 1)];
-    PERCEPT_RETURN_IF_ERROR(
-        internal::TrainRegressionStage(*model, &stage, &samples, options.ridges, first_validation, threads));
+    PERCEPT_RETURN_IF_ERROR(internal::TrainRegressionStage(*model, &stage, &samples, training, threads));
     model->regression.push_back(std::move(stage));
     std::vector<double> me;
     for (const internal::RegressionSample& s : samples) me.push_back(NormalisedMeanError(s.current, *s.truth));

@@ -145,20 +145,136 @@ Shape ApplyRegressionStage(const LandmarkModel& model, const RegressionStage& st
   return Moved(d, delta);
 }
 
+namespace {
+
+// One linear map from the rows of `phi` to those of `target` by ridge
+// regression on centred rows: W = (X^T X + lambda I)^-1 X^T Y, or in its
+// dual form X^T (X X^T + lambda I)^-1 Y when there are fewer rows than
+// features; lambda is a share of the mean feature energy, trace / d. The
+// first `nt` rows train; the ridge is the one among `ridges` with the least
+// point error on the others, and the map is then fitted on all rows.
+// `deltas` gets every row's update: by the map, or, with folds > 1, by the
+// map fitted without the row's fold (face % folds).
+Status FitMap(const RowMatrixXf& phi, const RowMatrixXf& target, const std::vector<int>& face, Eigen::Index nt,
+              const std::vector<double>& ridges, int folds, int threads, RegressionStage* fit, RowMatrixXf* deltas) {
+  const Eigen::Index n = phi.rows(), d = phi.cols(), out = target.cols();
+  const Eigen::Index npts = out / 2;
+  if (nt < 2) return FailedPrecondition("too few training samples for a regression stage");
+  auto solve = [&](Eigen::Index rows, const Eigen::MatrixXd* gram, double ridge_share, RegressionStage* m) {
+    const auto x = phi.topRows(rows);
+    const auto y = target.topRows(rows);
+    const Eigen::RowVectorXd mx = x.cast<double>().colwise().mean();
+    const Eigen::RowVectorXd my = y.cast<double>().colwise().mean();
+    if (gram) {
+      Eigen::MatrixXd a = *gram - static_cast<double>(rows) * mx.transpose() * mx;
+      a.diagonal().array() += ridge_share * a.trace() / static_cast<double>(d);
+      const Eigen::MatrixXd b = (x.transpose() * y).cast<double>() - static_cast<double>(rows) * mx.transpose() * my;
+      m->weights = Eigen::LLT<Eigen::MatrixXd>(a).solve(b).cast<float>();
+    } else {
+      const RowMatrixXf xc = x.rowwise() - mx.cast<float>();
+      Eigen::MatrixXd k = (xc * xc.transpose()).cast<double>();
+      k.diagonal().array() += ridge_share * k.trace() / static_cast<double>(d);
+      const Eigen::MatrixXd yc = y.cast<double>().rowwise() - my;
+      const Eigen::MatrixXf alpha = Eigen::LLT<Eigen::MatrixXd>(k).solve(yc).cast<float>();
+      m->weights = xc.transpose() * alpha;
+    }
+    m->feature_mean = mx.cast<float>();
+    m->bias = my.cast<float>();
+    m->ridge = ridge_share;
+  };
+  const bool primal = nt >= d;
+  Eigen::MatrixXd gram_train;
+  if (primal) gram_train = Gram(phi, 0, nt, threads);
+  double ridge = ridges.empty() ? 0.01 : ridges.front();
+  if (ridges.size() > 1 && n > nt) {
+    double best = std::numeric_limits<double>::infinity();
+    for (double r : ridges) {
+      RegressionStage m;
+      solve(nt, primal ? &gram_train : nullptr, r, &m);
+      const RowMatrixXf pred = ((phi.bottomRows(n - nt).rowwise() - m.feature_mean) * m.weights).rowwise() + m.bias;
+      const RowMatrixXf diff = pred - target.bottomRows(n - nt);
+      double err = 0;
+      for (Eigen::Index i = 0; i < diff.rows(); ++i)
+        for (Eigen::Index k = 0; k < npts; ++k) err += std::hypot(diff(i, 2 * k), diff(i, 2 * k + 1));
+      err /= static_cast<double>(diff.rows()) * static_cast<double>(npts);
+      spdlog::debug("train-landmarks: regression ridge {} held-out error {:.3f} px", r, err);
+      if (err < best) {
+        best = err;
+        ridge = r;
+      }
+    }
+  }
+  Eigen::MatrixXd gram;
+  if (n >= d) {
+    gram = n > nt ? Eigen::MatrixXd((primal ? gram_train : Gram(phi, 0, nt, threads)) + Gram(phi, nt, n, threads))
+                  : std::move(gram_train);
+    solve(n, &gram, ridge, fit);
+  } else {
+    solve(n, nullptr, ridge, fit);
+  }
+  *deltas = ((phi.rowwise() - fit->feature_mean) * fit->weights).rowwise() + fit->bias;
+  if (folds <= 1) return Status::Ok();
+  const bool primal_folds = n >= d;
+  Eigen::RowVectorXd sx, sy;
+  Eigen::MatrixXd sxy;
+  if (primal_folds) {
+    sx = phi.cast<double>().colwise().sum();
+    sy = target.cast<double>().colwise().sum();
+    sxy = (phi.transpose() * target).cast<double>();
+  }
+  for (int f = 0; f < folds; ++f) {
+    std::vector<Eigen::Index> in, rest;
+    for (Eigen::Index i = 0; i < n; ++i) (face[static_cast<size_t>(i)] % folds == f ? in : rest).push_back(i);
+    const Eigen::Index nf = static_cast<Eigen::Index>(in.size()), nc = n - nf;
+    if (nf == 0 || nc < 2) continue;
+    auto gather = [](const RowMatrixXf& m, const std::vector<Eigen::Index>& rows) {
+      RowMatrixXf g(static_cast<Eigen::Index>(rows.size()), m.cols());
+      for (size_t r = 0; r < rows.size(); ++r) g.row(static_cast<Eigen::Index>(r)) = m.row(rows[r]);
+      return g;
+    };
+    const RowMatrixXf xf = gather(phi, in);
+    RowMatrixXf pred;
+    if (primal_folds && nc >= d) {
+      // The complement's normal equations: the whole set's less the fold's.
+      const RowMatrixXf yf = gather(target, in);
+      const Eigen::RowVectorXd mx = (sx - xf.cast<double>().colwise().sum()) / static_cast<double>(nc);
+      const Eigen::RowVectorXd my = (sy - yf.cast<double>().colwise().sum()) / static_cast<double>(nc);
+      Eigen::MatrixXd a = gram - Gram(xf, 0, nf, threads) - static_cast<double>(nc) * mx.transpose() * mx;
+      a.diagonal().array() += ridge * a.trace() / static_cast<double>(d);
+      const Eigen::MatrixXd b =
+          sxy - (xf.transpose() * yf).cast<double>() - static_cast<double>(nc) * mx.transpose() * my;
+      const Eigen::MatrixXf w = Eigen::LLT<Eigen::MatrixXd>(a).solve(b).cast<float>();
+      pred = ((xf.rowwise() - mx.cast<float>()) * w).rowwise() + my.cast<float>();
+    } else {
+      // Fewer rows than features: the dual form on the complement's rows.
+      const RowMatrixXf xc = gather(phi, rest);
+      const Eigen::RowVectorXd mx = xc.cast<double>().colwise().mean();
+      const Eigen::RowVectorXd my = gather(target, rest).cast<double>().colwise().mean();
+      const RowMatrixXf xcc = xc.rowwise() - mx.cast<float>();
+      Eigen::MatrixXd k = (xcc * xcc.transpose()).cast<double>();
+      k.diagonal().array() += ridge * k.trace() / static_cast<double>(d);
+      const Eigen::MatrixXd yc = gather(target, rest).cast<double>().rowwise() - my;
+      const Eigen::MatrixXf alpha = Eigen::LLT<Eigen::MatrixXd>(k).solve(yc).cast<float>();
+      pred = (((xf.rowwise() - mx.cast<float>()) * xcc.transpose()) * alpha).rowwise() + my.cast<float>();
+    }
+    for (Eigen::Index r = 0; r < nf; ++r) deltas->row(in[static_cast<size_t>(r)]) = pred.row(r);
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status TrainRegressionStage(const LandmarkModel& model, RegressionStage* stage,
-                            std::vector<RegressionSample>* samples, const std::vector<double>& ridges,
-                            int first_validation_face, int threads) {
+                            std::vector<RegressionSample>* samples, const RegressionTraining& training,
+                            int threads) {
   const auto t0 = std::chrono::steady_clock::now();
   const int npts = model.shape.size();
   const Eigen::Index d = static_cast<Eigen::Index>(npts) * PointFeatureSize(*stage);
   const Eigen::Index out = 2 * npts;
   // Training rows first, held-out faces last.
   std::stable_partition(samples->begin(), samples->end(),
-                        [&](const RegressionSample& s) { return s.face < first_validation_face; });
+                        [&](const RegressionSample& s) { return s.face < training.first_validation_face; });
   const Eigen::Index n = static_cast<Eigen::Index>(samples->size());
-  const Eigen::Index nt = static_cast<Eigen::Index>(std::count_if(
-      samples->begin(), samples->end(), [&](const RegressionSample& s) { return s.face < first_validation_face; }));
-  if (nt < 2) return FailedPrecondition("too few training samples for a regression stage");
   RowMatrixXf phi(n, d);
   RowMatrixXf target(n, out);
   std::vector<Described> described(static_cast<size_t>(n));
@@ -173,67 +289,15 @@ Status TrainRegressionStage(const LandmarkModel& model, RegressionStage* stage,
     }
     return Status::Ok();
   }));
-  // Ridge regression on centred rows: W = (X^T X + lambda I)^-1 X^T Y, or in
-  // its dual form X^T (X X^T + lambda I)^-1 Y when there are fewer rows than
-  // features. lambda is a share of the mean feature energy, trace / d.
-  auto solve = [&](Eigen::Index rows, const Eigen::MatrixXd* gram, double ridge_share, Eigen::MatrixXf* w,
-                   Eigen::RowVectorXf* mean_x, Eigen::RowVectorXf* bias) {
-    const auto x = phi.topRows(rows);
-    const auto y = target.topRows(rows);
-    const Eigen::RowVectorXd mx = x.cast<double>().colwise().mean();
-    const Eigen::RowVectorXd my = y.cast<double>().colwise().mean();
-    if (gram) {
-      Eigen::MatrixXd a = *gram - static_cast<double>(rows) * mx.transpose() * mx;
-      a.diagonal().array() += ridge_share * a.trace() / static_cast<double>(d);
-      const Eigen::MatrixXd b = (x.transpose() * y).cast<double>() - static_cast<double>(rows) * mx.transpose() * my;
-      *w = Eigen::LLT<Eigen::MatrixXd>(a).solve(b).cast<float>();
-    } else {
-      const RowMatrixXf xc = x.rowwise() - mx.cast<float>();
-      Eigen::MatrixXd k = (xc * xc.transpose()).cast<double>();
-      k.diagonal().array() += ridge_share * k.trace() / static_cast<double>(d);
-      const Eigen::MatrixXd yc = y.cast<double>().rowwise() - my;
-      const Eigen::MatrixXf alpha = Eigen::LLT<Eigen::MatrixXd>(k).solve(yc).cast<float>();
-      *w = xc.transpose() * alpha;
-    }
-    *mean_x = mx.cast<float>();
-    *bias = my.cast<float>();
-  };
-  const bool primal = nt >= d;
-  Eigen::MatrixXd gram_train;
-  if (primal) gram_train = Gram(phi, 0, nt, threads);
-  double ridge = ridges.empty() ? 0.01 : ridges.front();
-  if (ridges.size() > 1 && n > nt) {
-    double best = std::numeric_limits<double>::infinity();
-    for (double r : ridges) {
-      Eigen::MatrixXf w;
-      Eigen::RowVectorXf mx, bias;
-      solve(nt, primal ? &gram_train : nullptr, r, &w, &mx, &bias);
-      const RowMatrixXf pred = ((phi.bottomRows(n - nt).rowwise() - mx) * w).rowwise() + bias;
-      const RowMatrixXf diff = pred - target.bottomRows(n - nt);
-      double err = 0;
-      for (Eigen::Index i = 0; i < diff.rows(); ++i)
-        for (int k = 0; k < npts; ++k) err += std::hypot(diff(i, 2 * k), diff(i, 2 * k + 1));
-      err /= static_cast<double>(diff.rows()) * npts;
-      spdlog::debug("train-landmarks: regression ridge {} held-out error {:.3f} px", r, err);
-      if (err < best) {
-        best = err;
-        ridge = r;
-      }
-    }
-  }
-  if (n >= d) {
-    const Eigen::MatrixXd gram = n > nt ? Eigen::MatrixXd((primal ? gram_train : Gram(phi, 0, nt, threads)) +
-                                                          Gram(phi, nt, n, threads))
-                                        : gram_train;
-    solve(n, &gram, ridge, &stage->weights, &stage->feature_mean, &stage->bias);
-  } else {
-    solve(n, nullptr, ridge, &stage->weights, &stage->feature_mean, &stage->bias);
-  }
-  stage->ridge = ridge;
-  // Move every sample by the stage.
+  std::vector<int> face(static_cast<size_t>(n));
+  for (size_t i = 0; i < face.size(); ++i) face[i] = (*samples)[i].face;
+  const Eigen::Index nt = std::count_if(face.begin(), face.end(), [&](int f) { return f < training.first_validation_face; });
+  RowMatrixXf deltas;
+  PERCEPT_RETURN_IF_ERROR(FitMap(phi, target, face, nt, training.ridges, training.folds, threads, stage, &deltas));
+  // Move every sample by its update.
   double before = 0, after = 0;
   for (Eigen::Index i = 0; i < n; ++i) {
-    const Eigen::RowVectorXf delta = (phi.row(i) - stage->feature_mean) * stage->weights + stage->bias;
+    const Eigen::RowVectorXf delta = deltas.row(i);
     const size_t s = static_cast<size_t>(i);
     (*samples)[s].current = Moved(described[s], delta);
     for (int k = 0; k < npts; ++k) {
@@ -241,9 +305,10 @@ Status TrainRegressionStage(const LandmarkModel& model, RegressionStage* stage,
       after += std::hypot(target(i, 2 * k) - delta(2 * k), target(i, 2 * k + 1) - delta(2 * k + 1));
     }
   }
-  spdlog::info("train-landmarks: regression stage (cell {} px, ridge {}): mean training error {:.2f} -> {:.2f} "
-               "canonical px over {} starts, {:.1f} s",
-               stage->cell, ridge, before / (n * npts), after / (n * npts), n,
+  spdlog::info("train-landmarks: regression stage (cell {} px, ridge {}): mean training error {:.2f} -> "
+               "{:.2f} canonical px over {} starts{}, {:.1f} s",
+               stage->cell, stage->ridge, before / (n * npts), after / (n * npts), n,
+               training.folds > 1 ? fmt::format(" (moved out of {} folds)", training.folds) : std::string(),
                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   return Status::Ok();
 }

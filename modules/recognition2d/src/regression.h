@@ -3,6 +3,7 @@
 // stage's update, and a stage's training by ridge regression.
 #pragma once
 
+#include <limits>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -39,12 +40,20 @@ struct RegressionSample {
   Shape current;
 };
 
+// How a stage learns: the ridge among `ridges`, chosen on the faces numbered
+// >= first_validation_face, and folds (LandmarkTrainOptions::regression_folds).
+struct RegressionTraining {
+  std::vector<double> ridges;
+  int first_validation_face = std::numeric_limits<int>::max();  // none held out
+  int folds = 1;
+};
+
 // Learns `stage` (its cells, cell and bins set by the caller) from the
-// samples, choosing the ridge among `ridges` on the faces numbered
-// >= first_validation_face, then moves every sample's current shape by the
-// stage.
+// samples, then moves every sample's current shape by the stage (with folds
+// > 1: by the stage fitted without the faces of the sample's fold, face %
+// folds).
 Status TrainRegressionStage(const LandmarkModel& model, RegressionStage* stage,
-                            std::vector<RegressionSample>* samples, const std::vector<double>& ridges,
-                            int first_validation_face, int threads);
+                            std::vector<RegressionSample>* samples, const RegressionTraining& training,
+                            int threads);
 
 }  // namespace percept::recognition2d::internal

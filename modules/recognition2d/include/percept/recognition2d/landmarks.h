@@ -121,6 +121,10 @@ struct LandmarkTrainOptions {
   // Training starts per face for the regression: the detector's box, and
   // (perturbations - 1) more drawn from the other faces' start errors.
   int perturbations = 5;
+  // Each training start moves to the next stage by the stage fitted without
+  // its face (one of regression_folds groups of faces), so that later stages
+  // learn from errors as large as unseen faces keep; 1 = by the stage itself.
+  int regression_folds = 5;
   bool mirror = true;  // 68-point faces also train mirrored
   std::vector<double> ridges = {0.3, 1, 3, 10};  // shares of the mean feature energy, chosen on held-out faces
 };
