@@ -23,11 +23,11 @@ What is converted:
   * location (octave) weights: loc_feat's three indicators - levels
     1..interval, interval+1..2 interval, the rest of voc-release5's pyramid -
     mapped onto percept's octaves (octave 0 = the part octave at twice the
-    root resolution). With model.features.extra_octave (the INRIA model) the
-    first voc octave is the extra 4x octave percept does not build, so
-    percept's octave 0 takes the second weight and the rest the third;
-    --opencv-octaves copies the weights the way OpenCV's dpm import does
-    (octave k takes weight k) instead.
+    root resolution; with model.features.extra_octave, as for the INRIA
+    model, octave 0 is the extra 4x octave, which percept then builds too:
+    "extra_octave": true). Octave k takes weight k, the last one repeating,
+    so percept's octaves are voc-release5's. --opencv-octaves drops the extra
+    octave, to score as OpenCV's dpm import of the same model does.
 
 Exit codes: 0 converted, 1 unreadable input / write failure, 2 usage error or
 an unsupported (non star-mixture) model.
@@ -153,18 +153,14 @@ def offset_weight(model, r):
     return float(w[0]) if w.size else 0.0
 
 
-def octave_bias(loc3, extra_octave, opencv, shift=0):
-    """loc_feat weights per percept octave k (0 = the part octave). `shift`
-    moves the levels down by whole octaves (a part's rule sees its own, finer
-    level: the root's octave minus one)."""
+def octave_bias(loc3, shift=0):
+    """loc_feat weights per percept octave k (the pyramid's finest octave is
+    0). `shift` moves the levels down by whole octaves (a part's rule sees its
+    own, finer level: the root's octave minus one)."""
     out = []
     for k in range(NUM_OCTAVES):
         v = k - shift
-        if v < 0:
-            out.append(0.0)
-            continue
-        idx = v if opencv else v + (1 if extra_octave else 0)
-        out.append(float(loc3[min(idx, 2)]))
+        out.append(0.0 if v < 0 else float(loc3[min(v, 2)]))
     return out
 
 
@@ -188,7 +184,7 @@ def convert(path, args):
     if int(getattr(feats, "dim", HOG_DIMS)) != HOG_DIMS:
         raise Unsupported("features have %d dimensions, expected %d" % (feats.dim, HOG_DIMS))
     bias_mult = float(getattr(feats, "bias", 10))
-    extra_octave = bool(int(getattr(feats, "extra_octave", 0)))
+    extra_octave = bool(int(getattr(feats, "extra_octave", 0))) and not args.opencv_octaves
     interval = int(model.interval)
     if args.interval:
         interval = args.interval
@@ -206,7 +202,7 @@ def convert(path, args):
         if anchors[0] != [0, 0, 0]:
             raise Unsupported("%s: the root is anchored at %s, expected [0 0 0]" % (what, anchors[0]))
         bias = offset_weight(model, rule)
-        ob = np.array(octave_bias(loc_weights(model, rule), extra_octave, args.opencv_octaves))
+        ob = np.array(octave_bias(loc_weights(model, rule)))
         root_f, root_rule = resolve(model, rhs[0], what + " root")
         if root_rule is not None:
             dw = def_weights(model, root_rule)
@@ -214,7 +210,7 @@ def convert(path, args):
                 raise Unsupported("%s: the root is deformable (%s); percept's roots are rigid"
                                   % (what, list(dw)))
             bias += offset_weight(model, root_rule)
-            ob += octave_bias(loc_weights(model, root_rule), extra_octave, args.opencv_octaves)
+            ob += octave_bias(loc_weights(model, root_rule))
         root = filter_weights(model, root_f)
         parts = []
         for j in range(1, len(rhs)):
@@ -230,7 +226,7 @@ def convert(path, args):
             if not (d[0] > 0 and d[2] > 0):
                 raise Unsupported("%s: deformation %s is not convex" % (pw, list(d)))
             bias += offset_weight(model, pr)
-            ob += octave_bias(loc_weights(model, pr), extra_octave, args.opencv_octaves, shift=ds)
+            ob += octave_bias(loc_weights(model, pr), shift=ds)
             parts.append({"name": "part %d" % (j - 1), "parent": -1, "anchor": [ax, ay],
                           "level_offset": interval if ds == 1 else 0,
                           "deformation": [float(v) for v in d],
@@ -243,13 +239,12 @@ def convert(path, args):
     name = str(getattr(model, "class", "")) or os.path.splitext(os.path.basename(path))[0]
     thresh = float(model.thresh) if args.threshold is None else args.threshold
     notes = []
+    out = {"format": "percept-part-model", "version": 1, "name": name,
+           "sbin": int(model.sbin), "interval": interval, "threshold": thresh,
+           "components": comps}
     if extra_octave:
-        notes.append("the model uses voc-release5's extra 4x octave, which percept does not "
-                     "build: objects smaller than the root filter at twice the resolution "
-                     "are not found")
-    return {"format": "percept-part-model", "version": 1, "name": name,
-            "sbin": int(model.sbin), "interval": interval, "threshold": thresh,
-            "components": comps}, notes
+        out["extra_octave"] = True
+    return out, notes
 
 
 def main():
@@ -262,8 +257,8 @@ def main():
     ap.add_argument("--threshold", type=float, default=None,
                     help="detection threshold (default: the model's model.thresh)")
     ap.add_argument("--opencv-octaves", action="store_true",
-                    help="map the location weights as OpenCV's dpm import does (octave k "
-                         "takes weight k, even for extra-octave models)")
+                    help="score as OpenCV's dpm import does: without voc-release5's extra 4x "
+                         "octave, octave k taking weight k")
     args = ap.parse_args()
     if args.interval < 0:
         print("voc_model_to_percept: --interval must be >= 1 (0 = the model's)", file=sys.stderr)

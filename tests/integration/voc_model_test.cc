@@ -220,6 +220,27 @@ TEST(VocModel, InriaPersonDetectsWhatTheOpenCvImportDetects) {
   const Det& x61 = xml.at("000061.jpg")[0];
   EXPECT_GE(IoU(f61[0].box, x61.box), 0.9) << BoxText(f61[0].box) << " vs " << BoxText(x61.box);
   EXPECT_NEAR(f61[0].score - x61.score, 0.382, 0.05);
+
+  // The extra octave itself: the root is 15 cells tall, so without it no
+  // person under 15 x 8 = 120 px is found. With it, the faithful model finds
+  // one of 91 px in 000000196141.jpg that is a COCO person (IoU >= 0.5).
+  std::ifstream in(json);
+  EXPECT_TRUE(nlohmann::json::parse(in).value("extra_octave", false));
+  const Detections coco = Detect(json, images, dir + "/faithful_coco.json");
+  std::ifstream gt_in(Shared("2d/mmpose-coco-samples/test_coco.json"));
+  const nlohmann::json gt = nlohmann::json::parse(gt_in);
+  std::map<int, std::string> names;
+  for (const auto& im : gt.at("images")) names[im.at("id").get<int>()] = im.at("file_name").get<std::string>();
+  int small_true = 0;
+  for (const auto& a : gt.at("annotations")) {
+    const std::vector<double> b = a.at("bbox").get<std::vector<double>>();
+    const double person[4] = {b[0], b[1], b[0] + b[2], b[1] + b[3]};
+    const auto it = coco.find(names.at(a.at("image_id").get<int>()));
+    if (it == coco.end()) continue;
+    for (const Det& d : it->second)
+      if (d.box[3] - d.box[1] < 120 && IoU(d.box, person) >= 0.5) ++small_true;
+  }
+  EXPECT_EQ(small_true, 1);
 }
 
 TEST(VocModel, CarAndBicycleModelsFindTheDemoObjects) {

@@ -212,6 +212,13 @@ TEST(PartModelFile, RoundTripsExactly) {
   }
   EXPECT_EQ(b.octave_bias, a.octave_bias);
   EXPECT_EQ(r->threshold, m.threshold);
+  EXPECT_FALSE(r->extra_octave);
+  PartModel extra = m;
+  extra.extra_octave = true;
+  ASSERT_TRUE(WritePartModel(extra, path).ok());
+  r = ReadAnyPartModel(path);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_TRUE(r->extra_octave);
   std::filesystem::remove(path);
 }
 
@@ -241,6 +248,16 @@ TEST(PartModelFile, TruncatedAndCorruptFilesGiveClearErrors) {
   r = ReadAnyPartModel(path);
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("components[0].root.weights"), std::string::npos)
+      << r.status().message();
+  // extra_octave that is not a boolean.
+  {
+    std::ofstream out(path, std::ios::trunc);
+    out << R"({"format":"percept-part-model","version":1,"sbin":8,"interval":10,"threshold":0,"extra_octave":1,
+      "components":[{"bias":0,"root":{"width":1,"height":1,"weights":[]}}]})";
+  }
+  r = ReadAnyPartModel(path);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("extra_octave: expected true or false"), std::string::npos)
       << r.status().message();
   // Not a model at all.
   {

@@ -124,6 +124,37 @@ TEST(Pyramid, LevelsScalesAndPartOctave) {
   EXPECT_DOUBLE_EQ(pyr.ToImageX(5, opt.pad_x), 8.0);
 }
 
+// voc-release5's extra octave: `interval` levels of sbin / 4 features in
+// front; every other level is the pyramid without it, moved up by `interval`.
+TEST(Pyramid, ExtraOctaveAddsQuarterCellLevelsInFront) {
+  const Image im = RandomImage(320, 240, 1, 4);
+  PyramidOptions opt;
+  opt.sbin = 8;
+  opt.interval = 5;
+  opt.pad_x = 3;
+  opt.pad_y = 4;
+  opt.threads = 2;
+  const FeaturePyramid plain = BuildPyramid(im, opt);
+  opt.extra_octave = true;
+  const FeaturePyramid pyr = BuildPyramid(im, opt);
+  ASSERT_EQ(pyr.levels.size(), plain.levels.size() + 5u);
+  EXPECT_DOUBLE_EQ(pyr.levels[0].cell_pixels, 2.0);
+  EXPECT_DOUBLE_EQ(pyr.levels[5].cell_pixels, 4.0);
+  EXPECT_DOUBLE_EQ(pyr.levels[10].cell_pixels, 8.0);
+  for (size_t l = 0; l < plain.levels.size(); ++l) {
+    EXPECT_DOUBLE_EQ(pyr.levels[l + 5].cell_pixels, plain.levels[l].cell_pixels) << l;
+    EXPECT_EQ(pyr.levels[l + 5].features.data, plain.levels[l].features.data) << l;
+  }
+  // The extra octave has twice the cells of the part octave above it.
+  for (int l = 0; l < 5; ++l) {
+    EXPECT_NEAR(pyr.levels[l].features.width - 2 * opt.pad_x, 2 * (pyr.levels[l + 5].features.width - 2 * opt.pad_x) + 2,
+                2);
+  }
+  // Without a part octave there is no extra one either.
+  opt.part_octave = false;
+  EXPECT_EQ(BuildPyramid(im, opt).levels.size(), plain.levels.size() - 5u);
+}
+
 TEST(FilterResponse, EqualsTheDirectSum) {
   std::mt19937 rng(10);
   std::normal_distribution<float> n(0.f, 1.f);

@@ -182,6 +182,7 @@ PyramidOptions PyramidOptionsFor(const PartModel& model, int threads) {
   opt.sbin = model.sbin;
   opt.interval = model.interval;
   opt.part_octave = model.MaxLevelOffset() > 0;
+  opt.extra_octave = model.extra_octave;
   const Eigen::Vector2i max_root = model.MaxRootSize();
   // As voc-release and OpenCV: the largest root size plus the dropped border.
   opt.pad_x = max_root.x() + 1;

@@ -296,7 +296,7 @@ void ComputeHogs(const float* data, int width, int height, int channels, const i
 // and the histograms, so repeated builds do not page in fresh memory.
 struct PyramidScratch {
   std::vector<cv::Mat> resized;
-  std::vector<std::array<std::vector<float>, 2>> hists;
+  std::vector<std::array<std::vector<float>, 3>> hists;
 };
 
 internal::Pool<PyramidScratch> g_scratch(2);
@@ -387,7 +387,10 @@ void BuildPyramidInto(const Image& image, const PyramidOptions& options, Feature
       1 + static_cast<int>(std::floor(std::log(static_cast<double>(min_side) /
                                                (options.min_cells * sbin)) /
                                       std::log(sc)));
-  const int extra = options.part_octave ? interval : 0;
+  // Leading octaves: sbin / 4 (extra_octave) at levels [0, quarter), then
+  // sbin / 2 (part_octave) at [quarter, extra).
+  const int quarter = options.part_octave && options.extra_octave ? interval : 0;
+  const int extra = (options.part_octave ? interval : 0) + quarter;
   const int n = max_scale + extra;
   pyramid.levels.resize(static_cast<size_t>(n));
   // Scale i: the image scaled by 2^(-i / interval); as OpenCV's and
@@ -395,7 +398,8 @@ void BuildPyramidInto(const Image& image, const PyramidOptions& options, Feature
   // the image bilinearly and each later one halves the scale an octave
   // finer (bilinear at a factor of two: 2x2 averages), sizes rounded half to
   // even (cvRound). Its gradients are computed once, and from them level
-  // i + extra at sbin and, for i < extra, part octave level i at sbin / 2.
+  // i + extra at sbin and, for i < interval, the part octave's level
+  // i + quarter at sbin / 2 and the extra octave's level i at sbin / 4.
   // One job per chain of scales i, i + interval, ...; finest chains first.
   std::unique_ptr<PyramidScratch> scratch = g_scratch.Acquire();
   if (scratch->resized.size() < static_cast<size_t>(max_scale)) {
@@ -424,16 +428,18 @@ void BuildPyramidInto(const Image& image, const PyramidOptions& options, Feature
       } else if (interval < max_scale) {
         resized = internal::AsMat(image);  // the next octave halves it (no copy)
       }
-      const int half = std::max(2, sbin / 2);
-      const int sbins[2] = {sbin, half};
-      const int count = i < extra ? 2 : 1;
+      const int half = std::max(2, sbin / 2), fourth = std::max(1, sbin / 4);
+      const int sbins[3] = {sbin, half, fourth};
+      const int count = i < extra - quarter ? (quarter > 0 ? 3 : 2) : 1;
       PyramidLevel& level = pyramid.levels[static_cast<size_t>(i + extra)];
-      PyramidLevel& part = pyramid.levels[static_cast<size_t>(i)];
-      FeatureMap* maps[2] = {&level.features, &part.features};
+      PyramidLevel& part = pyramid.levels[static_cast<size_t>(std::min(i + quarter, n - 1))];
+      PyramidLevel& fine = pyramid.levels[static_cast<size_t>(i)];
+      FeatureMap* maps[3] = {&level.features, &part.features, &fine.features};
       ComputeHogs(data, w, h, image.channels, sbins, count, options.pad_x, options.pad_y,
                   scratch->hists[j].data(), maps);
       level.cell_pixels = sbin / scale;
-      if (count == 2) part.cell_pixels = half / scale;
+      if (count >= 2) part.cell_pixels = half / scale;
+      if (count == 3) fine.cell_pixels = fourth / scale;
     }
     return Status::Ok();
   });

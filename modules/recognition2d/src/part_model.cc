@@ -232,6 +232,7 @@ Status WritePartModel(const PartModel& model, const std::string& path) {
   j["name"] = model.name;
   j["sbin"] = model.sbin;
   j["interval"] = model.interval;
+  if (model.extra_octave) j["extra_octave"] = true;
   // JSON has no infinity: "no threshold" (-inf) is written as null.
   j["threshold"] = std::isfinite(model.threshold) ? json(model.threshold) : json(nullptr);
   if (model.pca_dims > 0) {
@@ -283,6 +284,12 @@ StatusOr<PartModel> PartModelFromJson(const json& j, const std::string& path) {
   m.name = j.value("name", "");
   Status s = GetNumber(j, "sbin", path, &m.sbin);
   if (s.ok()) s = GetNumber(j, "interval", path, &m.interval);
+  if (s.ok() && j.contains("extra_octave")) {
+    if (!j["extra_octave"].is_boolean())
+      s = ParseError(path + ": extra_octave: expected true or false");
+    else
+      m.extra_octave = j["extra_octave"].get<bool>();
+  }
   if (s.ok() && j.contains("threshold") && j["threshold"].is_null()) {
     m.threshold = -std::numeric_limits<double>::infinity();
   } else if (s.ok()) {

@@ -55,6 +55,9 @@ struct PyramidOptions {
   int sbin = 8;
   int interval = 10;   // levels per octave
   bool part_octave = true;  // first `interval` levels at sbin / 2 (twice the resolution)
+  // With part_octave: `interval` more levels at sbin / 4 before those
+  // (voc-release5's extra octave), so that roots can also sit at sbin / 2.
+  bool extra_octave = false;
   int pad_x = 0;       // cells added left and right of every level
   int pad_y = 0;       // cells added above and below
   int min_cells = 5;   // the coarsest level's shorter side is >= min_cells * sbin pixels
@@ -85,7 +88,9 @@ struct FeaturePyramid {
 // The multiscale pyramid: scale factors 2^(-i / interval); with part_octave,
 // levels 0..interval-1 hold sbin / 2 features of the images that levels
 // interval..2*interval-1 hold at sbin, so the level `interval` below any root
-// level has twice its resolution. Levels stop when the image is smaller than
+// level has twice its resolution; with extra_octave too, levels
+// 0..interval-1 hold sbin / 4 features and everything else moves up by
+// `interval`. Levels stop when the image is smaller than
 // min_cells * sbin pixels. Padding cells are zero with the truncation feature 1.
 // Images are resized as OpenCV's dpm module does (so that its models score as
 // they were meant to): bilinearly from the input for the first octave, each

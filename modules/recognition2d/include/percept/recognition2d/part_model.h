@@ -84,6 +84,11 @@ struct PartModel {
   int interval = 10;
   std::vector<Component> components;
   double threshold = 0.0;          // default detection threshold on the score
+  // voc-release5's extra octave: the pyramid also holds sbin / 4 features,
+  // so roots with parts at twice their resolution can sit at sbin / 2 (objects
+  // half the size of the smallest otherwise found). The octave of a root
+  // level (level / interval, the octave_bias index) counts that octave too.
+  bool extra_octave = false;
   // Optional PCA projection of the HOG features for the cascade: kHogDims x
   // pca_dims, row-major (row = HOG feature). pca_dims == 0: no cascade.
   int pca_dims = 0;
