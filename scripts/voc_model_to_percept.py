@@ -20,6 +20,9 @@ What is converted:
   * deformations: the def block [ax bx ay by], bx negated for mirrored rules;
   * bias: the sum of the offsets of the component's rules times
     model.features.bias;
+  * box prediction (model.bboxpred, one linear map per component from the
+    filters' centres to the box corners' shifts) as each component's
+    box_regression;
   * location (octave) weights: loc_feat's three indicators - levels
     1..interval, interval+1..2 interval, the rest of voc-release5's pyramid -
     mapped onto percept's octaves (octave 0 = the part octave at twice the
@@ -27,7 +30,8 @@ What is converted:
     model, octave 0 is the extra 4x octave, which percept then builds too:
     "extra_octave": true). Octave k takes weight k, the last one repeating,
     so percept's octaves are voc-release5's. --opencv-octaves drops the extra
-    octave, to score as OpenCV's dpm import of the same model does.
+    octave and the box prediction, to score as OpenCV's dpm import of the
+    same model does.
 
 Exit codes: 0 converted, 1 unreadable input / write failure, 2 usage error or
 an unsupported (non star-mixture) model.
@@ -189,6 +193,8 @@ def convert(path, args):
     if args.interval:
         interval = args.interval
     start = int(model.start)
+    bboxpred = as_list(model.bboxpred) if hasattr(model, "bboxpred") else []
+    bboxpred = [b for b in bboxpred if hasattr(b, "x1")]
     comps = []
     for ci, rule in enumerate(rules_of(model, start)):
         what = "component %d" % ci
@@ -231,9 +237,21 @@ def convert(path, args):
                           "level_offset": interval if ds == 1 else 0,
                           "deformation": [float(v) for v in d],
                           "filter": filter_json(filter_weights(model, pf))})
-        comps.append({"name": "component %d" % ci, "bias": bias * bias_mult,
-                      "octave_bias": [float(v) for v in ob],
-                      "root": filter_json(root), "parts": parts})
+        comp = {"name": "component %d" % ci, "bias": bias * bias_mult,
+                "octave_bias": [float(v) for v in ob],
+                "root": filter_json(root), "parts": parts}
+        if bboxpred and not args.opencv_octaves:
+            if ci >= len(bboxpred):
+                raise Unsupported("%s: model.bboxpred has %d entries" % (what, len(bboxpred)))
+            reg = {}
+            for key in ("x1", "y1", "x2", "y2"):
+                beta = np.asarray(getattr(bboxpred[ci], key), dtype=float).ravel()
+                if beta.size != 2 * (len(parts) + 1) + 1:
+                    raise Unsupported("%s: model.bboxpred{%d}.%s has %d coefficients, expected %d"
+                                      % (what, ci + 1, key, beta.size, 2 * (len(parts) + 1) + 1))
+                reg[key] = [float(v) for v in beta]
+            comp["box_regression"] = reg
+        comps.append(comp)
     if not comps:
         raise Unsupported("the start symbol %d has no rules" % start)
     name = str(getattr(model, "class", "")) or os.path.splitext(os.path.basename(path))[0]
@@ -258,7 +276,7 @@ def main():
                     help="detection threshold (default: the model's model.thresh)")
     ap.add_argument("--opencv-octaves", action="store_true",
                     help="score as OpenCV's dpm import does: without voc-release5's extra 4x "
-                         "octave, octave k taking weight k")
+                         "octave and box prediction, octave k taking weight k")
     args = ap.parse_args()
     if args.interval < 0:
         print("voc_model_to_percept: --interval must be >= 1 (0 = the model's)", file=sys.stderr)

@@ -437,6 +437,9 @@ int main(int argc, char** argv) {
   detect->add_option("--nms-overlap", detect_args.nms_overlap,
                      "drop a detection overlapping a better one by more than this (default 0.5)")
       ->check(CLI::Range(0.0, 1.0));
+  detect->add_flag("--box-prediction", detect_args.box_prediction,
+                   "report the box the model's box regression predicts (voc-release5's bboxpred) "
+                   "instead of the root's");
   AddGeneratedRunOptions(detect, &detect_args.workspace, &threads);
 
   percept::app::LandmarksArgs landmarks_args;

@@ -45,6 +45,7 @@ std::string DetectPartsConfigYaml(const DetectPartsArgs& args, std::string* erro
   det << "{model: " << Quote(fs::absolute(args.model).string())
       << ", max_detections: " << args.max_detections << ", nms: " << args.nms
       << ", nms_overlap: " << FormatDouble17(args.nms_overlap)
+      << ", box_prediction: " << (args.box_prediction ? "true" : "false")
       << ", visualize: " << (args.visualize.empty() ? "false" : "true");
   if (args.has_threshold) det << ", threshold: " << FormatDouble17(args.threshold);
   det << "}";

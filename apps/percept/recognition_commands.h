@@ -25,6 +25,7 @@ struct DetectPartsArgs {
   int max_detections = 0;
   std::string nms = "first";  // first | union: what nms_overlap measures
   double nms_overlap = 0.5;
+  bool box_prediction = false;
   std::string workspace;
 };
 

@@ -258,6 +258,22 @@ TEST(VocModel, CarAndBicycleModelsFindTheDemoObjects) {
   ASSERT_FALSE(c.empty());
   const double car_box[4] = {20, 298, 168, 368};
   EXPECT_GE(IoU(c[0].box, car_box), 0.5) << BoxText(c[0].box);
+  // The converter keeps voc-release5's box prediction (19 coefficients per
+  // corner: root and 8 parts, x and y, and a constant; 6 components), which
+  // --box-prediction applies: a box moved from the root's, still on the car.
+  {
+    std::ifstream in(dir + "/car.json");
+    const nlohmann::json m = nlohmann::json::parse(in);
+    ASSERT_EQ(m.at("components").size(), 6u);
+    for (const auto& comp : m.at("components")) EXPECT_EQ(comp.at("box_regression").at("y2").size(), 19u);
+  }
+  const Detections car_pred = Detect(dir + "/car.json", OneImage(dir + "/pred", "000034.jpg"),
+                                     dir + "/car_pred.json", {"--box-prediction"});
+  const auto& cp = car_pred.at("000034.jpg");
+  ASSERT_FALSE(cp.empty());
+  EXPECT_NEAR(cp[0].score, c[0].score, 1e-9);
+  EXPECT_LT(IoU(cp[0].box, c[0].box), 0.99) << BoxText(cp[0].box) << " vs " << BoxText(c[0].box);
+  EXPECT_GE(IoU(cp[0].box, car_box), 0.5) << BoxText(cp[0].box);
   const Detections bike = Detect(Convert(dir, "VOC2007/bicycle_final.mat", "bicycle.json"),
                                  OneImage(dir, "000084.jpg"), dir + "/bicycle_det.json");
   const auto& b = bike.at("000084.jpg");

@@ -172,6 +172,30 @@ TEST(DetectParts, FindsAPlantedObjectAndItsParts) {
   EXPECT_DOUBLE_EQ(best.parts[1].box.y1, (2 * 5 + 1 + c.parts[1].anchor.y() - 1 + 1) * 4.0);
 }
 
+// voc-release5's bboxpred: each corner moves by the root box's width (x) or
+// height (y) times a linear function of the filters' centres relative to the
+// root box's centre, over its width and height.
+TEST(PredictedBox, MovesCornersByTheLinearMapOfTheFilterCentres) {
+  Component c;
+  c.parts.resize(1);
+  Detection d;
+  d.box = {0, 0, 100, 200};           // centre (50, 100)
+  d.parts.resize(1);
+  d.parts[0].box = {50, 20, 100, 80};  // centre (75, 50): features 0.25, -0.25
+  EXPECT_EQ(PredictedBox(c, d).x2, 100);  // no regression: the root box
+  // Features: root (0, 0), part (0.25, -0.25), 1.
+  c.box_regression = {std::vector<double>{0, 0, 0.1, 0, 0.02}, std::vector<double>{0, 0, 0, 0.2, 0},
+                      std::vector<double>{5, 5, 0, 0, -0.01}, std::vector<double>{0, 0, 0, 0, 0}};
+  const Box b = PredictedBox(c, d);
+  EXPECT_NEAR(b.x1, 100 * (0.1 * 0.25 + 0.02), 1e-12);  // 4.5
+  EXPECT_NEAR(b.y1, 200 * (0.2 * -0.25), 1e-12);        // -10
+  EXPECT_NEAR(b.x2, 100 - 100 * 0.01, 1e-12);           // the root's own centre feature is 0
+  EXPECT_NEAR(b.y2, 200, 1e-12);
+  // A detection whose parts do not match the coefficients keeps its box.
+  d.parts.clear();
+  EXPECT_EQ(PredictedBox(c, d).x1, 0);
+}
+
 TEST(NonMaximumSuppression, OverlapOfTheWeakerBox) {
   std::vector<Detection> d(3);
   d[0].box = {0, 0, 10, 10};
@@ -219,6 +243,23 @@ TEST(PartModelFile, RoundTripsExactly) {
   r = ReadAnyPartModel(path);
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_TRUE(r->extra_octave);
+  // Box regression: 2 x (parts + 1) + 1 coefficients per corner, kept exactly.
+  const size_t n = 2 * (m.components[0].parts.size() + 1) + 1;
+  for (size_t k = 0; k < 4; ++k) {
+    extra.components[0].box_regression[k].resize(n);
+    for (size_t i = 0; i < n; ++i) extra.components[0].box_regression[k][i] = 0.1 * k - 0.37 * i + 1e-3;
+  }
+  ASSERT_TRUE(WritePartModel(extra, path).ok());
+  r = ReadAnyPartModel(path);
+  ASSERT_TRUE(r.ok()) << r.status().message();
+  EXPECT_EQ(r->components[0].box_regression, extra.components[0].box_regression);
+  extra.components[0].box_regression[3].pop_back();
+  ASSERT_TRUE(WritePartModel(extra, path).ok());
+  r = ReadAnyPartModel(path);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("components[0].box_regression.y2: expected " + std::to_string(n)),
+            std::string::npos)
+      << r.status().message();
   std::filesystem::remove(path);
 }
 

@@ -120,10 +120,39 @@ void BackTrack(const Component& comp, const ComponentLevel& cl, const FeaturePyr
   }
 }
 
-std::vector<Detection> Finish(std::vector<Detection> all, const FeaturePyramid& pyramid,
+std::vector<Detection> Finish(const PartModel& model, std::vector<Detection> all, const FeaturePyramid& pyramid,
                               const DetectOptions& options);
 
 }  // namespace
+
+Box PredictedBox(const Component& component, const Detection& det) {
+  if (!component.HasBoxRegression() || det.parts.size() + 1 != (component.box_regression[0].size() - 1) / 2)
+    return det.box;
+  const double w = det.box.x2 - det.box.x1, h = det.box.y2 - det.box.y1;
+  if (!(w > 0 && h > 0)) return det.box;
+  const double rx = 0.5 * (det.box.x1 + det.box.x2), ry = 0.5 * (det.box.y1 + det.box.y2);
+  // The features: each filter's centre relative to the root box's, then 1.
+  std::vector<double> a;
+  a.reserve(2 * det.parts.size() + 3);
+  auto add = [&](const Box& b) {
+    a.push_back((0.5 * (b.x1 + b.x2) - rx) / w);
+    a.push_back((0.5 * (b.y1 + b.y2) - ry) / h);
+  };
+  add(det.box);
+  for (const PartPlacement& p : det.parts) add(p.box);
+  a.push_back(1.0);
+  double shift[4];
+  for (size_t k = 0; k < 4; ++k) {
+    shift[k] = 0;
+    for (size_t i = 0; i < a.size(); ++i) shift[k] += a[i] * component.box_regression[k][i];
+  }
+  Box b;
+  b.x1 = det.box.x1 + w * shift[0];
+  b.y1 = det.box.y1 + h * shift[1];
+  b.x2 = det.box.x2 + w * shift[2];
+  b.y2 = det.box.y2 + h * shift[3];
+  return b;
+}
 
 Box PyramidCellBox(const FeaturePyramid& pyramid, int level, int x, int y, int w, int h) {
   const size_t l = static_cast<size_t>(level);
@@ -213,7 +242,7 @@ std::vector<Detection> DetectParts(const PartModel& model, const FeaturePyramid&
   if (nlevels == 0) return {};
   const double threshold = options.use_model_threshold ? model.threshold : options.threshold;
   if (options.inference != Inference::kExact && model.HasCascade()) {
-    return Finish(internal::DetectCascade(model, pyramid, options, threshold), pyramid, options);
+    return Finish(model, internal::DetectCascade(model, pyramid, options, threshold), pyramid, options);
   }
   const int threads = ResolveThreads(options.threads, static_cast<size_t>(nlevels));
   std::vector<internal::PlanarFeatures> planar(static_cast<size_t>(nlevels));
@@ -258,14 +287,17 @@ std::vector<Detection> DetectParts(const PartModel& model, const FeaturePyramid&
     return Status::Ok();
   });
   (void)ignored;
-  return Finish(std::move(all), pyramid, options);
+  return Finish(model, std::move(all), pyramid, options);
 }
 
 namespace {
 
-// Sorts, suppresses non-maxima, clips and truncates.
-std::vector<Detection> Finish(std::vector<Detection> all, const FeaturePyramid& pyramid,
+// Predicts boxes, sorts, suppresses non-maxima, clips and truncates.
+std::vector<Detection> Finish(const PartModel& model, std::vector<Detection> all, const FeaturePyramid& pyramid,
                               const DetectOptions& options) {
+  if (options.box_prediction) {
+    for (Detection& d : all) d.box = PredictedBox(model.components[static_cast<size_t>(d.component)], d);
+  }
   // A deterministic order whatever the thread schedule.
   std::sort(all.begin(), all.end(), [](const Detection& a, const Detection& b) {
     if (a.score != b.score) return a.score > b.score;

@@ -1,5 +1,6 @@
 #include "percept/recognition2d/part_model.h"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <limits>
@@ -245,6 +246,9 @@ Status WritePartModel(const PartModel& model, const std::string& path) {
     jc["name"] = c.name;
     jc["bias"] = c.bias;
     jc["octave_bias"] = c.octave_bias;
+    if (c.HasBoxRegression())
+      jc["box_regression"] = {{"x1", c.box_regression[0]}, {"y1", c.box_regression[1]},
+                              {"x2", c.box_regression[2]}, {"y2", c.box_regression[3]}};
     jc["root"] = FilterToJson(c.root);
     json parts = json::array();
     for (const Part& p : c.parts) {
@@ -347,6 +351,20 @@ StatusOr<PartModel> PartModelFromJson(const json& j, const std::string& path) {
         if (!f.ok()) return f.status();
         p.filter = std::move(*f);
         comp.parts.push_back(std::move(p));
+      }
+    }
+    if (jc.contains("box_regression")) {
+      const json& jb = jc["box_regression"];
+      const size_t want = 2 * (comp.parts.size() + 1) + 1;
+      const char* keys[4] = {"x1", "y1", "x2", "y2"};
+      for (size_t k = 0; k < 4; ++k) {
+        const json v = jb.is_object() ? jb.value(keys[k], json()) : json();
+        if (!v.is_array() || v.size() != want || !std::all_of(v.begin(), v.end(), [](const json& e) {
+              return e.is_number();
+            }))
+          return ParseError(where + ".box_regression." + keys[k] + ": expected " + std::to_string(want) +
+                            " numbers (2 x (parts + 1) + 1)");
+        comp.box_regression[k] = v.get<std::vector<double>>();
       }
     }
     if (jc.contains("cascade")) {

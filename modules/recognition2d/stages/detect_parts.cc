@@ -156,6 +156,7 @@ Status Run(pipeline::StageContext& ctx) {
   opt.nms_overlap = p["nms_overlap"];
   opt.nms_over_union = p["nms"] == "union";
   opt.max_detections = static_cast<int>(p["max_detections"]);
+  opt.box_prediction = p["box_prediction"];
   opt.threads = ctx.threads();
   const bool visualize = p["visualize"];
   const int sample_count = static_cast<int>(p["sample_hypotheses"]);
@@ -273,6 +274,10 @@ pipeline::StageDef DetectParts2dStage() {
                "(voc-release), or over the union of the two (IoU; 0.3 suits faces, whose larger "
                "boxes around a found face the first keeps)"),
       ParamSpec::Int("max_detections", 0).Min(0).Doc("per image, best first; 0 = all"),
+      ParamSpec::Bool("box_prediction", false)
+          .Doc("report the box a component's box regression predicts from its filters' places "
+               "(voc-release5's bboxpred, kept by scripts/voc_model_to_percept.py) instead of the "
+               "root's; models without one are unaffected"),
       ParamSpec::Double("lift_max_error_px", 8.0)
           .Range(0.1, 1000)
           .Doc("with a reconstruction: a view's part centre is an inlier of the 3D point within "

@@ -67,6 +67,9 @@ struct DetectOptions {
   bool nms_over_union = false;
   int max_detections = 0;     // 0 = all
   bool clip_to_image = true;
+  // With a component's box regression (voc-release5's bboxpred), report the
+  // predicted box instead of the root's (before non-maximum suppression).
+  bool box_prediction = false;
   int threads = 1;            // 0 = all cores
 };
 
@@ -91,6 +94,10 @@ std::vector<Detection> DetectParts(const PartModel& model, const FeaturePyramid&
 // The pyramid a model needs: its sbin and interval, the part octave if any
 // part sits below its parent, padding from the largest root filter.
 FeaturePyramid BuildPyramidFor(const PartModel& model, const Image& image, int threads);
+
+// The object box a component's box regression predicts from a detection's
+// root box (det.box) and part boxes; det.box when it has none.
+Box PredictedBox(const Component& component, const Detection& det);
 
 // Greedy non-maximum suppression of detections sorted best first.
 std::vector<Detection> NonMaximumSuppression(std::vector<Detection> detections,

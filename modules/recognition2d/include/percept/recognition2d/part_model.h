@@ -76,6 +76,14 @@ struct Component {
   // applies to levels [k * interval, (k + 1) * interval), level 0 being the
   // finest (the part octave when there is one); further levels get 0.
   std::vector<double> octave_bias;
+  // Optional box prediction (voc-release5's bboxpred): for the box's x1, y1,
+  // x2 and y2, 2 * (parts + 1) + 1 coefficients of a linear map from the
+  // filters' centres (the root's, then each part's, relative to the root
+  // box's centre over its width and height) and a constant, to the corner's
+  // shift over the root box's width (x) or height (y). Empty: the root box
+  // is the object's box.
+  std::array<std::vector<double>, 4> box_regression;
+  bool HasBoxRegression() const { return !box_regression[0].empty(); }
 };
 
 struct PartModel {
