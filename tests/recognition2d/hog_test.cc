@@ -100,14 +100,20 @@ TEST(Hog, PaddingMarksTruncation) {
   for (int d = 0; d < kHogDims; ++d) EXPECT_EQ(p.cell(2, 3)[d], f.cell(0, 0)[d]);
 }
 
-TEST(Pyramid, LevelsScalesAndPartOctave) {
-  const Image im = RandomImage(320, 240, 3, 9);
+// sbin 8, 5 levels per octave, padding 3 x 4 cells, 2 threads.
+PyramidOptions TestPyramidOptions() {
   PyramidOptions opt;
   opt.sbin = 8;
   opt.interval = 5;
   opt.pad_x = 3;
   opt.pad_y = 4;
   opt.threads = 2;
+  return opt;
+}
+
+TEST(Pyramid, LevelsScalesAndPartOctave) {
+  const Image im = RandomImage(320, 240, 3, 9);
+  const PyramidOptions opt = TestPyramidOptions();
   const FeaturePyramid pyr = BuildPyramid(im, opt);
   // 1 + floor(log(240 / 40) / log(2^(1/5))) = 1 + floor(12.9) = 13 root levels.
   ASSERT_EQ(pyr.levels.size(), 13u + 5u);
@@ -128,12 +134,7 @@ TEST(Pyramid, LevelsScalesAndPartOctave) {
 // front; every other level is the pyramid without it, moved up by `interval`.
 TEST(Pyramid, ExtraOctaveAddsQuarterCellLevelsInFront) {
   const Image im = RandomImage(320, 240, 1, 4);
-  PyramidOptions opt;
-  opt.sbin = 8;
-  opt.interval = 5;
-  opt.pad_x = 3;
-  opt.pad_y = 4;
-  opt.threads = 2;
+  PyramidOptions opt = TestPyramidOptions();
   const FeaturePyramid plain = BuildPyramid(im, opt);
   opt.extra_octave = true;
   const FeaturePyramid pyr = BuildPyramid(im, opt);

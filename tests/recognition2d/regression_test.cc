@@ -120,14 +120,20 @@ SyntheticFace MakeFace(const Shape& mean, std::mt19937* rng) {
   return f;
 }
 
-TEST(RegressionStage, LearnedStagesBringHeldOutStartsCloser) {
-  std::mt19937 rng(11);
+// A model of 10 points on an ellipse in a 220-pixel canonical frame.
+LandmarkModel EllipseModel() {
   LandmarkModel model;
   model.canvas = 220;
   model.smoothing = 1.0;
   model.shape.mean.resize(10, 2);
   for (int i = 0; i < 10; ++i)
     model.shape.mean.row(i) << 110 + 60 * std::cos(0.6 * i + 0.3), 110 + 50 * std::sin(0.6 * i + 0.3);
+  return model;
+}
+
+TEST(RegressionStage, LearnedStagesBringHeldOutStartsCloser) {
+  std::mt19937 rng(11);
+  const LandmarkModel model = EllipseModel();
   std::vector<SyntheticFace> faces;
   for (int i = 0; i < 260; ++i) faces.push_back(MakeFace(model.shape.mean, &rng));
   // Starts: the true shape shifted by up to 8 px and scaled by up to 8%.
@@ -168,11 +174,7 @@ TEST(RegressionStage, LearnedStagesBringHeldOutStartsCloser) {
 // moves it, as for a face it never saw.
 TEST(RegressionStage, FoldsKeepTheStageAndMoveStartsAsUnseenFaces) {
   std::mt19937 rng(5);
-  LandmarkModel model;
-  model.canvas = 220;
-  model.shape.mean.resize(10, 2);
-  for (int i = 0; i < 10; ++i)
-    model.shape.mean.row(i) << 110 + 60 * std::cos(0.6 * i + 0.3), 110 + 50 * std::sin(0.6 * i + 0.3);
+  const LandmarkModel model = EllipseModel();
   std::vector<SyntheticFace> faces;
   for (int i = 0; i < 150; ++i) faces.push_back(MakeFace(model.shape.mean, &rng));
   std::uniform_real_distribution<double> u(-1, 1);
