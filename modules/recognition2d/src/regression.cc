@@ -248,12 +248,13 @@ Status FitMap(const RowMatrixXf& phi, const RowMatrixXf& target, const std::vect
     } else {
       // Fewer rows than features: the dual form on the complement's rows.
       const RowMatrixXf xc = gather(phi, rest);
+      const Eigen::MatrixXd yc0 = gather(target, rest).cast<double>();
       const Eigen::RowVectorXd mx = xc.cast<double>().colwise().mean();
-      const Eigen::RowVectorXd my = gather(target, rest).cast<double>().colwise().mean();
+      const Eigen::RowVectorXd my = yc0.colwise().mean();
       const RowMatrixXf xcc = xc.rowwise() - mx.cast<float>();
       Eigen::MatrixXd k = (xcc * xcc.transpose()).cast<double>();
       k.diagonal().array() += ridge * k.trace() / static_cast<double>(d);
-      const Eigen::MatrixXd yc = gather(target, rest).cast<double>().rowwise() - my;
+      const Eigen::MatrixXd yc = yc0.rowwise() - my;
       const Eigen::MatrixXf alpha = Eigen::LLT<Eigen::MatrixXd>(k).solve(yc).cast<float>();
       pred = (((xf.rowwise() - mx.cast<float>()) * xcc.transpose()) * alpha).rowwise() + my.cast<float>();
     }
@@ -291,7 +292,8 @@ Status TrainRegressionStage(const LandmarkModel& model, RegressionStage* stage,
   }));
   std::vector<int> face(static_cast<size_t>(n));
   for (size_t i = 0; i < face.size(); ++i) face[i] = (*samples)[i].face;
-  const Eigen::Index nt = std::count_if(face.begin(), face.end(), [&](int f) { return f < training.first_validation_face; });
+  const Eigen::Index nt =
+      std::count_if(face.begin(), face.end(), [&](int f) { return f < training.first_validation_face; });
   RowMatrixXf deltas;
   PERCEPT_RETURN_IF_ERROR(FitMap(phi, target, face, nt, training.ridges, training.folds, threads, stage, &deltas));
   // Move every sample by its update.
