@@ -256,13 +256,12 @@ def convert(path, args):
         raise Unsupported("the start symbol %d has no rules" % start)
     name = str(getattr(model, "class", "")) or os.path.splitext(os.path.basename(path))[0]
     thresh = float(model.thresh) if args.threshold is None else args.threshold
-    notes = []
     out = {"format": "percept-part-model", "version": 1, "name": name,
            "sbin": int(model.sbin), "interval": interval, "threshold": thresh,
            "components": comps}
     if extra_octave:
         out["extra_octave"] = True
-    return out, notes
+    return out
 
 
 def main():
@@ -291,7 +290,7 @@ def main():
               file=sys.stderr)
         return 1
     try:
-        out, notes = convert(args.input, args)
+        out = convert(args.input, args)
     except Unsupported as e:
         print("voc_model_to_percept: %s: not a voc-release5 star-mixture model: %s"
               % (args.input, e), file=sys.stderr)
@@ -299,8 +298,6 @@ def main():
     except (IOError, OSError) as e:
         print("voc_model_to_percept: %s" % e, file=sys.stderr)
         return 1
-    for n in notes:
-        print("voc_model_to_percept: note: %s: %s" % (args.input, n), file=sys.stderr)
     d = os.path.dirname(os.path.abspath(args.output))
     try:
         fd, tmp = tempfile.mkstemp(dir=d, prefix=".voc_model_", suffix=".json")
