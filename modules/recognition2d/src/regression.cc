@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 #include <Eigen/Cholesky>
 #include <opencv2/imgproc.hpp>
@@ -38,8 +39,13 @@ void PointFeatures(const OrientationCanvas& c, const RegressionStage& s, double 
             x1 = std::min(c.magnitude.cols - 1, static_cast<int>(std::ceil(u + half)));
   const int y0 = std::max(0, static_cast<int>(std::floor(v - half))),
             y1 = std::min(c.magnitude.rows - 1, static_cast<int>(std::ceil(v + half)));
+  if (x1 < x0 || y1 < y0) return;
   const double inv2s2 = 1.0 / (2.0 * half * half);
   const double inv_cell = 1.0 / s.cell;
+  // The Gaussian window is separable: one factor per column, one per row.
+  thread_local std::vector<double> wx;
+  wx.resize(static_cast<size_t>(x1 - x0 + 1));
+  for (int x = x0; x <= x1; ++x) wx[static_cast<size_t>(x - x0)] = std::exp(-(x - u) * (x - u) * inv2s2);
   for (int y = y0; y <= y1; ++y) {
     const float* mag = c.magnitude.ptr<float>(y);
     const float* ori = c.orientation.ptr<float>(y);
@@ -48,13 +54,14 @@ void PointFeatures(const OrientationCanvas& c, const RegressionStage& s, double 
     if (cy <= -1.0 || cy >= s.cells) continue;
     const int iy = static_cast<int>(std::floor(cy));
     const double fy = cy - iy;
+    const double wy = std::exp(-dy * dy * inv2s2);
     for (int x = x0; x <= x1; ++x) {
       const double dx = x - u;
       const double cx = (dx + half) * inv_cell - 0.5;
       if (cx <= -1.0 || cx >= s.cells) continue;
       const int ix = static_cast<int>(std::floor(cx));
       const double fx = cx - ix;
-      const double w = mag[x] * std::exp(-(dx * dx + dy * dy) * inv2s2);
+      const double w = mag[x] * wy * wx[static_cast<size_t>(x - x0)];
       double o = ori[x];
       if (o >= s.bins) o -= s.bins;
       const int io = static_cast<int>(o);
