@@ -305,14 +305,9 @@ Status ReadViews(BinaryReader* r, uint64_t n, Model* m) {
     PERCEPT_RETURN_IF_ERROR(r->Get(&visible, "the visible point count"));
     PERCEPT_RETURN_IF_ERROR(r->CheckCount(visible, sizeof(int32_t), "visible points"));
     view.visible.resize(visible);
-    for (uint64_t k = 0; k < visible; ++k) {
-      const size_t at = r->offset();
-      PERCEPT_RETURN_IF_ERROR(r->Get(&view.visible[k], "a visible point"));
-      if (view.visible[k] < 0 || static_cast<uint64_t>(view.visible[k]) >= n) {
-        return r->Error(at, "expected a visible point below the " + std::to_string(n) +
-                                " points, got " + std::to_string(view.visible[k]));
-      }
-    }
+    const std::string points = "the " + std::to_string(n) + " points";
+    for (uint64_t k = 0; k < visible; ++k)
+      PERCEPT_RETURN_IF_ERROR(r->GetIndex(&view.visible[k], n, "a visible point", points));
   }
   uint32_t rows = 0;
   uint64_t cols = 0;
@@ -328,12 +323,8 @@ Status ReadViews(BinaryReader* r, uint64_t n, Model* m) {
       r->CheckCount(cols, sizeof(int32_t) + (rows + 6) * sizeof(float), "view descriptors"));
   m->view_descriptor_view.resize(cols);
   for (uint64_t c = 0; c < cols; ++c) {
-    const size_t at = r->offset();
-    PERCEPT_RETURN_IF_ERROR(r->Get(&m->view_descriptor_view[c], "a descriptor's view"));
-    if (m->view_descriptor_view[c] < 0 || static_cast<uint32_t>(m->view_descriptor_view[c]) >= count) {
-      return r->Error(at, "expected a view below " + std::to_string(count) + ", got " +
-                              std::to_string(m->view_descriptor_view[c]));
-    }
+    PERCEPT_RETURN_IF_ERROR(
+        r->GetIndex(&m->view_descriptor_view[c], count, "a descriptor's view", std::to_string(count)));
   }
   m->view_descriptors.resize(rows, static_cast<Eigen::Index>(cols));
   m->view_descriptor_centroids.resize(3, static_cast<Eigen::Index>(cols));
@@ -411,16 +402,9 @@ StatusOr<std::vector<Model>> ReadModelLibrary(const std::string& path) {
     PERCEPT_RETURN_IF_ERROR(r.Get(&nk, "the keypoint count"));
     PERCEPT_RETURN_IF_ERROR(r.CheckCount(nk, sizeof(int32_t) + 1, "keypoints"));
     m.keypoints.resize(nk);
-    for (uint64_t k = 0; k < nk; ++k) {
-      const size_t at = r.offset();
-      int32_t idx = 0;
-      PERCEPT_RETURN_IF_ERROR(r.Get(&idx, "a keypoint index"));
-      if (idx < 0 || static_cast<uint64_t>(idx) >= n) {
-        return r.Error(at, "expected a keypoint index below the " + std::to_string(n) +
-                               " points, got " + std::to_string(idx));
-      }
-      m.keypoints[k] = idx;
-    }
+    const std::string points = "the " + std::to_string(n) + " points";
+    for (uint64_t k = 0; k < nk; ++k)
+      PERCEPT_RETURN_IF_ERROR(r.GetIndex(&m.keypoints[k], n, "a keypoint index", points));
     uint32_t bins = 0;
     const size_t bins_at = r.offset();
     PERCEPT_RETURN_IF_ERROR(r.Get(&bins, "the descriptor size"));

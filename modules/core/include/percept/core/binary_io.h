@@ -62,6 +62,16 @@ class BinaryReader {
     offset_ += n;
     return Status::Ok();
   }
+  // An int32 index in [0, bound); out of range, an error at its offset:
+  // "expected <what> below <bound_text>, got <value>".
+  Status GetIndex(int32_t* v, uint64_t bound, const char* what, const std::string& bound_text) {
+    const size_t at = offset_;
+    PERCEPT_RETURN_IF_ERROR(Get(v, what));
+    if (*v < 0 || static_cast<uint64_t>(*v) >= bound) {
+      return Error(at, std::string("expected ") + what + " below " + bound_text + ", got " + std::to_string(*v));
+    }
+    return Status::Ok();
+  }
   // Checks that `count` records of at least `min_record_bytes` can follow.
   Status CheckCount(uint64_t count, size_t min_record_bytes, const char* what) const {
     if (min_record_bytes > 0 && count > remaining() / min_record_bytes) {
