@@ -80,6 +80,12 @@ StatusOr<GlobalDescriptors> Cvfh(const PointSet& cloud, const Eigen::Vector3d& v
   return out;
 }
 
+// Every global descriptor needs at least 10 points.
+Status CheckEnoughPoints(const PointSet& cloud) {
+  if (cloud.size() >= 10) return Status::Ok();
+  return FailedPrecondition("global descriptor: " + std::to_string(cloud.size()) + " points, need at least 10");
+}
+
 }  // namespace
 
 StatusOr<GlobalDescriptorType> GlobalDescriptorTypeFromName(const std::string& name) {
@@ -109,10 +115,7 @@ int GlobalDescriptorSize(GlobalDescriptorType type) {
 
 StatusOr<Eigen::VectorXf> ComputeGlobalDescriptor(const PointSet& cloud, GlobalDescriptorType type,
                                                   const Eigen::Vector3d& viewpoint) {
-  if (cloud.size() < 10) {
-    return FailedPrecondition("global descriptor: " + std::to_string(cloud.size()) +
-                              " points, need at least 10");
-  }
+  PERCEPT_RETURN_IF_ERROR(CheckEnoughPoints(cloud));
   if (type == GlobalDescriptorType::kCvfh) {
     return InvalidArgument("global descriptor: CVFH gives one descriptor per smooth region "
                            "(ComputeGlobalDescriptors)");
@@ -165,10 +168,7 @@ StatusOr<GlobalDescriptors> ComputeGlobalDescriptors(const PointSet& cloud, Glob
     }
     return out;
   }
-  if (cloud.size() < 10) {
-    return FailedPrecondition("global descriptor: " + std::to_string(cloud.size()) +
-                              " points, need at least 10");
-  }
+  PERCEPT_RETURN_IF_ERROR(CheckEnoughPoints(cloud));
   if (!cloud.HasNormals()) return InvalidArgument("global descriptor: CVFH needs normals");
   if (!(voxel > 0)) return InvalidArgument("global descriptor: CVFH needs the cloud's voxel (> 0)");
   return Cvfh(cloud, viewpoint, voxel);
