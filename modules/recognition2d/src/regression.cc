@@ -167,7 +167,10 @@ Status FitMap(const RowMatrixXf& phi, const RowMatrixXf& target, const std::vect
   const Eigen::Index n = phi.rows(), d = phi.cols(), out = target.cols();
   const Eigen::Index npts = out / 2;
   if (nt < 2) return FailedPrecondition("too few training samples for a regression stage");
-  auto solve = [&](Eigen::Index rows, const Eigen::MatrixXd* gram, double ridge_share, RegressionStage* m) {
+  // `gram` (primal form) is X^T X of the first `rows` rows, `xty` their X^T Y
+  // when already known.
+  auto solve = [&](Eigen::Index rows, const Eigen::MatrixXd* gram, const Eigen::MatrixXd* xty, double ridge_share,
+                   RegressionStage* m) {
     const auto x = phi.topRows(rows);
     const auto y = target.topRows(rows);
     const Eigen::RowVectorXd mx = x.cast<double>().colwise().mean();
@@ -175,7 +178,8 @@ Status FitMap(const RowMatrixXf& phi, const RowMatrixXf& target, const std::vect
     if (gram) {
       Eigen::MatrixXd a = *gram - static_cast<double>(rows) * mx.transpose() * mx;
       a.diagonal().array() += ridge_share * a.trace() / static_cast<double>(d);
-      const Eigen::MatrixXd b = (x.transpose() * y).cast<double>() - static_cast<double>(rows) * mx.transpose() * my;
+      const Eigen::MatrixXd b = (xty ? *xty : Eigen::MatrixXd((x.transpose() * y).cast<double>())) -
+                                static_cast<double>(rows) * mx.transpose() * my;
       m->weights = Eigen::LLT<Eigen::MatrixXd>(a).solve(b).cast<float>();
     } else {
       const RowMatrixXf xc = x.rowwise() - mx.cast<float>();
@@ -197,7 +201,7 @@ Status FitMap(const RowMatrixXf& phi, const RowMatrixXf& target, const std::vect
     double best = std::numeric_limits<double>::infinity();
     for (double r : ridges) {
       RegressionStage m;
-      solve(nt, primal ? &gram_train : nullptr, r, &m);
+      solve(nt, primal ? &gram_train : nullptr, nullptr, r, &m);
       const RowMatrixXf pred = ((phi.bottomRows(n - nt).rowwise() - m.feature_mean) * m.weights).rowwise() + m.bias;
       const RowMatrixXf diff = pred - target.bottomRows(n - nt);
       double err = 0;
@@ -211,23 +215,23 @@ Status FitMap(const RowMatrixXf& phi, const RowMatrixXf& target, const std::vect
       }
     }
   }
-  Eigen::MatrixXd gram;
-  if (n >= d) {
+  // The whole set's X^T X and X^T Y (primal form), for its fit and the folds'.
+  const bool primal_folds = n >= d;
+  Eigen::MatrixXd gram, sxy;
+  if (primal_folds) {
     gram = n > nt ? Eigen::MatrixXd((primal ? gram_train : Gram(phi, 0, nt, threads)) + Gram(phi, nt, n, threads))
                   : std::move(gram_train);
-    solve(n, &gram, ridge, fit);
+    sxy = (phi.transpose() * target).cast<double>();
+    solve(n, &gram, &sxy, ridge, fit);
   } else {
-    solve(n, nullptr, ridge, fit);
+    solve(n, nullptr, nullptr, ridge, fit);
   }
   *deltas = ((phi.rowwise() - fit->feature_mean) * fit->weights).rowwise() + fit->bias;
   if (folds <= 1) return Status::Ok();
-  const bool primal_folds = n >= d;
   Eigen::RowVectorXd sx, sy;
-  Eigen::MatrixXd sxy;
   if (primal_folds) {
     sx = phi.cast<double>().colwise().sum();
     sy = target.cast<double>().colwise().sum();
-    sxy = (phi.transpose() * target).cast<double>();
   }
   for (int f = 0; f < folds; ++f) {
     std::vector<Eigen::Index> in, rest;
