@@ -8,7 +8,11 @@
 # percept runs three times on the milk: with its defaults, with the
 # tutorial's lengths (--keypoint-radius 0.01 --scene-keypoint-radius 0.03
 # --descriptor-radius 0.02), and with its own spin images instead of PCL's
-# SHOT (--descriptor spin); PCL runs its recipe each time.
+# SHOT (--descriptor spin); PCL runs its recipe each time, at the tutorial's
+# lengths. Then, on both scenes, percept's defaults against PCL's recipe at
+# percept's default lengths (keypoint cells and consensus D/20, SHOT radius
+# D/5, D the model diameter percept reports), so that both tools sample and
+# describe alike.
 # Prints per run the time (load excluded for PCL; the recognize_3d stage's
 # time for percept), the instances found, and how many are correct (5 deg,
 # 10% of the diameter at the model centroid); then medians and the ratio.
@@ -57,6 +61,8 @@ PYEOF
 
 median() { "$PY" -c "import sys,statistics;print(f'{statistics.median(map(float,sys.argv[1:])):.3f}')" "$@"; }
 
+# PCL_ARGS: extra arguments of recognition3d_pcl_bench (none: the tutorial's).
+PCL_ARGS=()
 run_case() {  # NAME SCENE MODEL GT_KIND GT [percept extra args...]
   local name=$1 scene=$2 model=$3 kind=$4 gt=$5
   export OURS_JSON="$TMP/ours/detections.json"
@@ -68,12 +74,13 @@ run_case() {  # NAME SCENE MODEL GT_KIND GT [percept extra args...]
     read -r t n c <<<"$(score ours "$TMP/ours/detections.json" "$kind" "$gt")"
     echo "$name run $i: percept ${t} s, $n found, $c correct"; ours+=("$t")
     "$BUILD/tests/bench/recognition3d_pcl_bench" --model "$model" --scene "$scene" \
-      --out "$TMP/pcl.json" >/dev/null 2>&1
+      --out "$TMP/pcl.json" ${PCL_ARGS[@]+"${PCL_ARGS[@]}"} >/dev/null 2>&1
     read -r t n c <<<"$(score pcl "$TMP/pcl.json" "$kind" "$gt")"
     echo "$name run $i: PCL     ${t} s, $n found, $c correct"; ref+=("$t")
   done
   local mr mo
   mr=$(median "${ref[@]}"); mo=$(median "${ours[@]}")
+  [ ${#PCL_ARGS[@]} -eq 0 ] || echo "$name: PCL run with ${PCL_ARGS[*]}"
   echo "$name: median PCL ${mr} s, percept ${mo} s, ratio PCL/percept $("$PY" -c "print(f'{$mr/$mo:.2f}')")"
 }
 
@@ -87,5 +94,25 @@ run_case milk-spin-images "$MILK/milk_cartoon_all_small_clorox.pcd" "$MILK/milk.
 BUN="$DATA/recognition/composed-bunny-scene"
 if [ -f "$BUN/scene_bunny_x2.pcd" ]; then
   run_case bunny "$BUN/scene_bunny_x2.pcd" "$DATA/bunny/bun_zipper.ply" json \
+    "$BUN/ground_truth.json" --viewpoint outward
+fi
+
+# PCL's recipe at percept's default lengths, from the diameter percept
+# measured on the same model.
+percept_lengths() {  # MODEL -> PCL_ARGS
+  "$BUILD/apps/percept/percept" recognize --scene "$1" --models "$1" --out "$TMP/lengths" \
+    >/dev/null 2>&1
+  read -r -a PCL_ARGS <<<"$("$PY" -c "
+import json, sys
+d = json.load(open(sys.argv[1]))['models'][0]['diameter']
+print(f'--model-ss {d/20:.5f} --scene-ss {d/20:.5f} --descr-rad {d/5:.5f} --cg-size {d/20:.5f} --cg-thresh 5')
+" "$TMP/lengths/detections.json")"
+}
+percept_lengths "$MILK/milk.pcd"
+run_case milk-percept-lengths "$MILK/milk_cartoon_all_small_clorox.pcd" "$MILK/milk.pcd" txt \
+  "$MILK/gt_milk_to_scene.txt"
+if [ -f "$BUN/scene_bunny_x2.pcd" ]; then
+  percept_lengths "$DATA/bunny/bun_zipper.ply"
+  run_case bunny-percept-lengths "$BUN/scene_bunny_x2.pcd" "$DATA/bunny/bun_zipper.ply" json \
     "$BUN/ground_truth.json" --viewpoint outward
 fi
