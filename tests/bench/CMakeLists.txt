@@ -41,3 +41,9 @@ add_executable(recognition3d_pcl_bench EXCLUDE_FROM_ALL recognition3d_pcl_bench.
 target_link_libraries(recognition3d_pcl_bench PRIVATE ${PCL_LIBRARIES} nlohmann_json::nlohmann_json)
 target_include_directories(recognition3d_pcl_bench SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(recognition3d_pcl_bench PRIVATE ${PCL_DEFINITIONS})
+
+# recognition3d.sh: the synthetic scenes of recognition3d_data_tests written
+# to files, for percept and PCL's recipe alike.
+add_executable(recognition3d_synthetic_bench EXCLUDE_FROM_ALL recognition3d_synthetic_bench.cc)
+target_link_libraries(recognition3d_synthetic_bench PRIVATE percept_recognition3d percept_cloud
+  percept_core nlohmann_json::nlohmann_json)

@@ -12,7 +12,9 @@
 # lengths. Then, on both scenes, percept's defaults against PCL's recipe at
 # percept's default lengths (keypoint cells and consensus D/20, SHOT radius
 # D/5, D the model diameter percept reports), so that both tools sample and
-# describe alike.
+# describe alike. Last, the synthetic scenes of recognition3d_data_tests
+# (recognition3d_synthetic_bench writes them to files): recall, precision and
+# time per scene of percept's defaults and of the recipe at both lengths.
 # Prints per run the time (load excluded for PCL; the recognize_3d stage's
 # time for percept), the instances found, and how many are correct (5 deg,
 # 10% of the diameter at the model centroid); then medians and the ratio.
@@ -47,15 +49,13 @@ t = d["time_s"]["total"]
 m = json.load(open(os.environ["OURS_JSON"]))["models"][0]
 c = np.array(m["centroid"] + [1.0])
 diam = m["diameter"]
-correct = 0
-for T in truths:
-    for P in poses:
-        R = P[:3, :3] @ T[:3, :3].T
-        ang = np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
-        if ang < 5 and np.linalg.norm((P @ c - T @ c)[:3]) < 0.1 * diam:
-            correct += 1
-            break
-print(f"{t:.3f} {len(poses)} {correct}")
+def right(P, T):
+    R = P[:3, :3] @ T[:3, :3].T
+    ang = np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1, 1)))
+    return ang < 5 and np.linalg.norm((P @ c - T @ c)[:3]) < 0.1 * diam
+correct = sum(any(right(P, T) for P in poses) for T in truths)     # instances found
+right_dets = sum(any(right(P, T) for T in truths) for P in poses)  # detections that are right
+print(f"{t:.3f} {len(poses)} {correct} {len(truths)} {right_dets}")
 PYEOF
 }
 
@@ -71,11 +71,11 @@ run_case() {  # NAME SCENE MODEL GT_KIND GT [percept extra args...]
   for i in $(seq "$REPEATS"); do
     "$BUILD/apps/percept/percept" recognize --scene "$scene" --models "$model" --out "$TMP/ours" \
       "$@" >/dev/null 2>&1
-    read -r t n c <<<"$(score ours "$TMP/ours/detections.json" "$kind" "$gt")"
+    read -r t n c _ <<<"$(score ours "$TMP/ours/detections.json" "$kind" "$gt")"
     echo "$name run $i: percept ${t} s, $n found, $c correct"; ours+=("$t")
     "$BUILD/tests/bench/recognition3d_pcl_bench" --model "$model" --scene "$scene" \
       --out "$TMP/pcl.json" ${PCL_ARGS[@]+"${PCL_ARGS[@]}"} >/dev/null 2>&1
-    read -r t n c <<<"$(score pcl "$TMP/pcl.json" "$kind" "$gt")"
+    read -r t n c _ <<<"$(score pcl "$TMP/pcl.json" "$kind" "$gt")"
     echo "$name run $i: PCL     ${t} s, $n found, $c correct"; ref+=("$t")
   done
   local mr mo
@@ -113,6 +113,49 @@ run_case milk-percept-lengths "$MILK/milk_cartoon_all_small_clorox.pcd" "$MILK/m
   "$MILK/gt_milk_to_scene.txt"
 if [ -f "$BUN/scene_bunny_x2.pcd" ]; then
   percept_lengths "$DATA/bunny/bun_zipper.ply"
+  PCL_ARGS+=(--model-normals-outward)  # a complete model, as on the synthetic scenes below
   run_case bunny-percept-lengths "$BUN/scene_bunny_x2.pcd" "$DATA/bunny/bun_zipper.ply" json \
     "$BUN/ground_truth.json" --viewpoint outward
 fi
+
+# The synthetic scenes of recognition3d_data_tests (8 scenes of 1-5 bunnies
+# on a table, 30% occluded, noise 0.5% of D; model: 60000 points sampled on
+# bun_zipper.ply), written to files: percept's defaults, PCL's recipe at the
+# tutorial's lengths, and at percept's lengths with the model's normals turned
+# outward (--model-normals-outward: PCL orients normals toward the origin,
+# which flips about half of a complete model's). One run per scene; recall
+# over the 26 instances, precision over the detections, median time per scene.
+cmake --build "$BUILD" --target recognition3d_synthetic_bench -j2 >/dev/null
+SYN="$TMP/synthetic"
+mkdir -p "$SYN"
+"$BUILD/tests/bench/recognition3d_synthetic_bench" "$DATA/bunny/bun_zipper.ply" "$SYN" 8 >/dev/null
+percept_lengths "$SYN/model.pcd"
+SYN_PCL_ARGS=("${PCL_ARGS[@]}" --model-normals-outward)
+export OURS_JSON="$TMP/syn_ours/detections.json"
+declare -A times found dets objects right
+for tool in percept pcl-tutorial pcl-percept-lengths; do
+  times[$tool]=""; found[$tool]=0; dets[$tool]=0; objects[$tool]=0; right[$tool]=0
+done
+for s in $(seq 0 7); do
+  "$BUILD/apps/percept/percept" recognize --scene "$SYN/scene_$s.pcd" --models "$SYN/model.pcd" \
+    --out "$TMP/syn_ours" >/dev/null 2>&1
+  for tool in percept pcl-tutorial pcl-percept-lengths; do
+    json="$TMP/syn_ours/detections.json"
+    if [ "$tool" != percept ]; then
+      args=()
+      [ "$tool" = pcl-percept-lengths ] && args=("${SYN_PCL_ARGS[@]}")
+      "$BUILD/tests/bench/recognition3d_pcl_bench" --model "$SYN/model.pcd" --scene "$SYN/scene_$s.pcd" \
+        --out "$TMP/syn_pcl.json" ${args[@]+"${args[@]}"} >/dev/null 2>&1
+      json="$TMP/syn_pcl.json"
+    fi
+    read -r t n c k r <<<"$(score "$tool" "$json" json "$SYN/scene_$s.json")"
+    echo "synthetic scene $s: $tool ${t} s, $k instances, $c found, $n detections ($r right)"
+    times[$tool]="${times[$tool]} $t"; found[$tool]=$((found[$tool] + c)); dets[$tool]=$((dets[$tool] + n))
+    objects[$tool]=$((objects[$tool] + k)); right[$tool]=$((right[$tool] + r))
+  done
+done
+echo "synthetic: PCL at percept's lengths is run with ${SYN_PCL_ARGS[*]}"
+for tool in percept pcl-tutorial pcl-percept-lengths; do
+  # shellcheck disable=SC2086
+  echo "synthetic: $tool median $(median ${times[$tool]}) s per scene, recall ${found[$tool]}/${objects[$tool]}, precision ${right[$tool]}/${dets[$tool]}"
+done

@@ -30,6 +30,7 @@
 //
 // Exit codes: 0 success, 1 runtime failure (unreadable or empty cloud, no
 // keypoints, output not writable), 2 usage error.
+#include <pcl/common/centroid.h>
 #include <pcl/correspondence.h>
 #include <pcl/features/normal_3d_omp.h>
 #include <pcl/features/shot_omp.h>
@@ -70,7 +71,8 @@ using Descriptors = pcl::PointCloud<pcl::SHOT352>;
 constexpr const char* kUsage =
     "usage: recognition3d_pcl_bench --model M.pcd|.ply --scene S.pcd|.ply --out OUT.json\n"
     "         [--model-ss 0.01] [--scene-ss 0.03] [--rf-rad 0.015] [--descr-rad 0.02]\n"
-    "         [--cg-size 0.01] [--cg-thresh 5] [--threads 0] [--normal-k 10]\n";
+    "         [--cg-size 0.01] [--cg-thresh 5] [--threads 0] [--normal-k 10]\n"
+    "         [--model-normals-outward]\n";
 
 struct Params {
   std::string model_path;
@@ -84,6 +86,10 @@ struct Params {
   int cg_thresh = 5;
   int threads = 0;
   int normal_k = 10;
+  // Not in the tutorial: PCL orients normals toward the origin, which suits
+  // a model seen from one side (the milk) but flips about half the normals
+  // of a complete model; this turns the model's away from its centroid.
+  bool model_normals_outward = false;
 };
 
 // Thrown for runtime failures (exit 1); usage errors exit 2 directly.
@@ -132,6 +138,10 @@ Params ParseArgs(int argc, char** argv) {
       std::exit(0);
     }
     if (flag.rfind("--", 0) != 0) UsageError("unexpected argument '" + flag + "'");
+    if (flag == "--model-normals-outward") {
+      p.model_normals_outward = true;
+      continue;
+    }
     static const char* const kKnown[] = {"--model",     "--scene",   "--out",       "--model-ss",
                                          "--scene-ss",  "--rf-rad",  "--descr-rad", "--cg-size",
                                          "--cg-thresh", "--threads", "--normal-k"};
@@ -237,6 +247,14 @@ int Run(const Params& p) {
     ne.setKSearch(p.normal_k);
     ne.setInputCloud(model);
     ne.compute(*model_normals);
+    if (p.model_normals_outward) {
+      Eigen::Vector4f centroid;
+      pcl::compute3DCentroid(*model, centroid);
+      for (std::size_t i = 0; i < model->size(); ++i) {
+        Eigen::Map<Eigen::Vector3f> n((*model_normals)[i].normal);
+        if (n.dot((*model)[i].getVector3fMap() - centroid.head<3>()) < 0) n = -n;
+      }
+    }
     ne.setInputCloud(scene);
     ne.compute(*scene_normals);
   }
@@ -326,6 +344,7 @@ int Run(const Params& p) {
         {"model_ss", p.model_ss},
         {"scene_ss", p.scene_ss},
         {"rf_rad", p.rf_rad},
+        {"model_normals_outward", p.model_normals_outward},
         {"descr_rad", p.descr_rad},
         {"cg_size", p.cg_size},
         {"cg_thresh", p.cg_thresh},
