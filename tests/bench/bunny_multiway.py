@@ -10,6 +10,10 @@ against bun.conf. Called by tests/bench/bunny_multiway.sh.
   bunny_multiway.py open3d DATA START OUT VOXEL   Open3D from START, poses to OUT
   bunny_multiway.py score DATA POSES       prints per scan the rotation and
       centroid error against bun.conf, then the worst of each
+  bunny_multiway.py fit DATA POSES...      how well each pose file fits the
+      overlaps, by Open3D's evaluate_registration at 1 mm: mean inlier RMSE
+      and fitness over the pairs that overlap (fitness >= 0.3 at 2 mm under
+      bun.conf), on the scans at a 1 mm voxel
 """
 import os
 import sys
@@ -165,6 +169,27 @@ def score(data, path):
     print(f"  worst     {worst_deg:.3f} deg  centroid {worst_mm:.3f} mm")
 
 
+def fit(data, paths):
+    import open3d as o3d
+    reg = o3d.pipelines.registration
+    clouds = {n: o3d.io.read_point_cloud(os.path.join(data, n + ".ply")).voxel_down_sample(0.001)
+              for n in NAMES}
+    truth = bun_conf(data)
+    pairs = [(a, b) for i, a in enumerate(NAMES) for b in NAMES[i + 1:]
+             if reg.evaluate_registration(clouds[a], clouds[b], 0.002,
+                                          np.linalg.inv(truth[b]) @ truth[a]).fitness >= 0.3]
+    for path in paths:
+        poses = truth if path == "bun.conf" else read_poses(path)
+        rmse, fitness = [], []
+        for a, b in pairs:
+            r = reg.evaluate_registration(clouds[a], clouds[b], 0.001,
+                                          np.linalg.inv(poses[b]) @ poses[a])
+            rmse.append(r.inlier_rmse)
+            fitness.append(r.fitness)
+        print(f"  fit of {os.path.basename(path)} over {len(pairs)} overlapping pairs at 1 mm: "
+              f"mean inlier RMSE {1000 * np.mean(rmse):.4f} mm, mean fitness {np.mean(fitness):.4f}")
+
+
 if __name__ == "__main__":
     cmd = sys.argv[1]
     if cmd == "start":
@@ -173,5 +198,7 @@ if __name__ == "__main__":
         open3d_multiway(sys.argv[2], sys.argv[3], sys.argv[4], float(sys.argv[5]))
     elif cmd == "score":
         score(sys.argv[2], sys.argv[3])
+    elif cmd == "fit":
+        fit(sys.argv[2], sys.argv[3:])
     else:
         sys.exit(f"unknown command {cmd}")

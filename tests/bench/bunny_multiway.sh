@@ -8,7 +8,8 @@
 # the same matching voxel V and correspondence distance 2V, pairs kept at ICP
 # fitness >= 0.3. Prints, per tool and voxel, the time and each scan's
 # rotation and centroid error against bun.conf; also Open3D started from
-# bun.conf itself, which shows how far the data's own ICP optimum lies from it.
+# bun.conf itself, which shows how far the data's own ICP optimum lies from it,
+# and how well bun.conf's, percept's and Open3D's poses fit the overlaps.
 # Usage: tests/bench/bunny_multiway.sh   env: VOXELS ("0.001 0.0005")
 # Run it under the machine's lock: flock /tmp/percept-build.lock tests/bench/bunny_multiway.sh
 set -euo pipefail
@@ -46,4 +47,7 @@ YAML
   "$PY" "$HELPER" open3d "$DATA" "$TMP/exact.txt" "$TMP/open3d_exact.txt" "$v" 2>/dev/null |
     grep -v DEBUG | sed "s/^/voxel $v m, started from bun.conf itself: /"
   "$PY" "$HELPER" score "$DATA" "$TMP/open3d_exact.txt" | tail -1
+  cp "$TMP/ws/scan_graph/scan_graph/poses.txt" "$TMP/percept.txt"
+  echo "voxel $v m: how well each fits the overlaps (bun.conf, percept, Open3D):"
+  "$PY" "$HELPER" fit "$DATA" bun.conf "$TMP/percept.txt" "$TMP/open3d.txt" 2>/dev/null | grep -v DEBUG
 done
