@@ -150,6 +150,10 @@ void PrintSfmSummary(const percept::pipeline::RunReport& report) {
                 << " deg; relative rotations between cameras, median error "
                 << Fixed(m["relative_rotation_error_deg"].value("median", 0.0), 4) << " deg)";
     }
+    if (m.value("alignment_rotation_sigma_deg", 0.0) > 0) {
+      std::cout << "; the centres fix the alignment's rotation to "
+                << Fixed(m.value("alignment_rotation_sigma_deg", 0.0), 4) << " deg (1 sigma)";
+    }
     std::cout << "\n";
   }
 }

@@ -7,7 +7,9 @@
 # Prints wall time, peak memory, registered images, points, mean reprojection error, mean track
 # length and, where there is ground truth, the median camera centre / rotation errors. COLMAP's
 # model is imported and evaluated by percept itself (import_model + evaluate), so both models
-# are measured by the same code. Then bundle adjustment alone: COLMAP's bundle_adjuster against
+# are measured by the same code; where there is ground truth, it also compares the two models'
+# centre residuals against it (same direction = the ground truth's own error) and prints how
+# well the centres fix the alignment's rotation. Then bundle adjustment alone: COLMAP's bundle_adjuster against
 # percept's bundle_adjustment stage on COLMAP's Herz-Jesu model, as it is (converged) and
 # perturbed (seeded noise on points, centres and rotations), and
 # `percept ba` on the BAL Ladybug problem-49-7776.
@@ -151,6 +153,24 @@ for entry in "${DATASETS[@]}"; do
   printf '  [%s model(s), took %s]\n' "$models" "$(basename "$best")"
   printf '%s: time ratio percept/colmap %.2f, memory ratio %.2f\n' \
     "$name" "$(ratio "$p_time" "$c_time")" "$(ratio "$p_mem" "$c_mem")"
+  # Where the two models' centres differ from the ground truth: the same way (the ground
+  # truth's own error, which also sets the alignment's rotation) or each its own way.
+  [ "$gt" = "-" ] || python3 - "$name" "$ws/evaluate/evaluation.json" \
+      "$TMP/$name-colmap-eval/evaluate/evaluation.json" <<'PY'
+import json, math, statistics, sys
+name, a, b = sys.argv[1], json.load(open(sys.argv[2])), json.load(open(sys.argv[3]))
+ra = {i["name"]: i["center_residual"] for i in a["images"]}
+rb = {i["name"]: i["center_residual"] for i in b["images"]}
+common = sorted(set(ra) & set(rb))
+norm = lambda v: math.sqrt(sum(x * x for x in v))
+cos = [sum(x * y for x, y in zip(ra[n], rb[n])) / (norm(ra[n]) * norm(rb[n])) for n in common]
+diff = [1000 * norm([x - y for x, y in zip(ra[n], rb[n])]) for n in common]
+print(f"{name}: centre residuals against the ground truth, percept vs colmap over {len(common)} images: "
+      f"cosine median {statistics.median(cos):.2f} (min {min(cos):.2f}); the two aligned centres "
+      f"differ by median {statistics.median(diff):.2f} mm (max {max(diff):.2f}); the centres fix the "
+      f"alignment's rotation to {a['alignment_rotation_sigma_deg']:.3f} / "
+      f"{b['alignment_rotation_sigma_deg']:.3f} deg (1 sigma)")
+PY
 done
 
 echo "== part 2: bundle adjustment alone"

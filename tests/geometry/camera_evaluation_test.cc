@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <string>
 #include <vector>
 
@@ -158,6 +159,52 @@ TEST(EvaluateCamerasTest, SeparatesASharedRotationFromErrorsBetweenCameras) {
   EXPECT_NEAR(eval->rotation_error.max, 0.5, 1e-6);
   EXPECT_NEAR(eval->shared_rotation_deg, 0.5, 1e-6);
   EXPECT_LT(eval->relative_rotation_error.max, 1e-6);
+}
+
+// The alignment's rotation sigma against Monte Carlo: eight cameras along a
+// walk like Herz-Jesu's (16 m long, 0.8 m of sideways and 0.1 m of vertical
+// spread), the estimated centres the true ones plus 3 mm of seeded noise,
+// the orientations exact. The fitted alignment's rotation about the walk's
+// axis then scatters as the sigma says; about the other axes far less.
+TEST(EvaluateCamerasTest, AlignmentRotationSigmaMatchesTheScatterOfTheFit) {
+  std::vector<NamedPose> gt;
+  for (int i = 0; i < 8; ++i) {
+    const double y = -14.0 + 16.0 * i / 7.0;
+    const Eigen::Vector3d centre(0.9 * std::sin(0.9 * i), y, 0.12 * std::cos(1.7 * i));
+    const Eigen::Quaterniond r(Eigen::AngleAxisd(0.1 * i, Eigen::Vector3d::UnitZ()));
+    gt.push_back({"img" + std::to_string(i) + ".jpg", Rigid3(r, -(r * centre))});
+  }
+  std::mt19937 rng(7);
+  std::normal_distribution<double> noise(0.0, 0.003);
+  const int trials = 300;
+  double sum_sigma = 0, sum_about2 = 0, sum_other2 = 0;
+  Eigen::Vector3d axis = Eigen::Vector3d::Zero();
+  for (int t = 0; t < trials; ++t) {
+    std::vector<NamedPose> est;
+    for (const NamedPose& p : gt) {
+      const Eigen::Vector3d centre =
+          p.cam_from_world.Center() + Eigen::Vector3d(noise(rng), noise(rng), noise(rng));
+      est.push_back({p.name, Rigid3(p.cam_from_world.rotation, -(p.cam_from_world.rotation * centre))});
+    }
+    const StatusOr<CameraEvaluation> eval = EvaluateCameras(est, gt, CameraEvaluationOptions());
+    ASSERT_TRUE(eval.ok()) << eval.status().message();
+    ASSERT_EQ(eval->num_inliers, 8u);
+    for (const ImageEvaluation& im : eval->images) EXPECT_NEAR(im.center_residual.norm(), im.center_error, 1e-12);
+    axis = eval->alignment_rotation_sigma_axis;
+    sum_sigma += eval->alignment_rotation_sigma_deg;
+    const Eigen::AngleAxisd w(eval->gt_from_estimated.rotation);
+    const Eigen::Vector3d v = w.angle() * w.axis() * 180.0 / M_PI;  // degrees, truth: 0
+    const double about = v.dot(axis);
+    sum_about2 += about * about;
+    sum_other2 += (v - about * axis).squaredNorm() / 2;
+  }
+  // The weakest axis is the walk's.
+  EXPECT_GT(std::abs(axis.y()), 0.99) << axis.transpose();
+  const double predicted = sum_sigma / trials, scatter = std::sqrt(sum_about2 / trials);
+  std::printf("alignment rotation sigma: predicted %.4f deg, Monte Carlo %.4f deg (other axes %.4f)\n",
+              predicted, scatter, std::sqrt(sum_other2 / trials));
+  EXPECT_NEAR(scatter / predicted, 1.0, 0.2);
+  EXPECT_LT(std::sqrt(sum_other2 / trials), 0.3 * scatter);
 }
 
 TEST(EvaluateCamerasTest, ExplicitThresholdIsUsed) {

@@ -77,12 +77,18 @@ Status Run(pipeline::StageContext& ctx) {
                                       {"mean", ev.relative_rotation_error.mean},
                                       {"max", ev.relative_rotation_error.max}};
   j["shared_rotation_deg"] = ev.shared_rotation_deg;
+  j["alignment_rotation_sigma_deg"] = ev.alignment_rotation_sigma_deg;
+  j["alignment_rotation_sigma_axis"] = {ev.alignment_rotation_sigma_axis.x(),
+                                        ev.alignment_rotation_sigma_axis.y(),
+                                        ev.alignment_rotation_sigma_axis.z()};
   j["scale"] = ev.gt_from_estimated.scale;
   j["missing"] = ev.missing;
   j["images"] = json::array();
   for (const auto& im : ev.images) {
     j["images"].push_back({{"name", im.name},
                            {"center_error", im.center_error},
+                           {"center_residual",
+                            {im.center_residual.x(), im.center_residual.y(), im.center_residual.z()}},
                            {"rotation_error_deg", im.rotation_error_deg},
                            {"inlier", im.inlier}});
   }
@@ -93,10 +99,11 @@ Status Run(pipeline::StageContext& ctx) {
   ctx.metrics() = m;
   spdlog::info("evaluate: {}/{} images matched, centre error median {:.4g} max {:.4g}, "
                "rotation error median {:.3g} deg (shared by all cameras {:.3g} deg; "
-               "relative rotation error median {:.3g} deg)",
+               "relative rotation error median {:.3g} deg; the centre alignment fixes its "
+               "rotation to {:.3g} deg, 1 sigma)",
                ev.num_matched, ev.num_ground_truth, ev.center_error.median, ev.center_error.max,
                ev.rotation_error.median, ev.shared_rotation_deg,
-               ev.relative_rotation_error.median);
+               ev.relative_rotation_error.median, ev.alignment_rotation_sigma_deg);
   return Status::Ok();
 }
 
@@ -106,7 +113,7 @@ pipeline::StageDef EvaluateStage() {
   pipeline::StageDef def;
   def.type = "evaluate";
   def.module = "core";
-  def.version = 2;  // 2: relative and shared rotation errors
+  def.version = 3;  // 2: relative and shared rotation errors; 3: the alignment's rotation sigma
   def.summary = "Compares the cameras to ground truth after a robust similarity alignment";
   def.params = {
       ParamSpec::Path("ground_truth", pipeline::PathKind::kExistingPath)

@@ -3,6 +3,7 @@
 
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <algorithm>
 #include <charconv>
@@ -462,6 +463,42 @@ Status TooFewMatches(const std::vector<NamedPose>& estimated,
 
 }  // namespace
 
+namespace {
+
+// A small rotation w of the aligned centres about the inliers' centroid moves
+// centre i by w x q_i (q_i: the ground-truth centre relative to that
+// centroid), so least squares on the residuals has the normal matrix
+// J = sum (|q_i|^2 I - q_i q_i^T) for w, decoupled from the translation (q
+// is centred) and to first order from the scale (q_i . (w x q_i) = 0), and
+// Cov(w) = sigma^2 J^-1.
+void AlignmentRotationSigma(const std::vector<Eigen::Vector3d>& gt_centres,
+                            const std::vector<ImageEvaluation>& images, CameraEvaluation* eval) {
+  std::vector<Eigen::Vector3d> q;
+  double sum_r2 = 0;
+  Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
+  for (size_t i = 0; i < images.size(); ++i) {
+    if (!images[i].inlier) continue;
+    q.push_back(gt_centres[i]);
+    centroid += gt_centres[i];
+    sum_r2 += images[i].center_residual.squaredNorm();
+  }
+  if (q.size() < 3) return;
+  centroid /= static_cast<double>(q.size());
+  Eigen::Matrix3d j = Eigen::Matrix3d::Zero();
+  for (Eigen::Vector3d& v : q) {
+    v -= centroid;
+    j += v.squaredNorm() * Eigen::Matrix3d::Identity() - v * v.transpose();
+  }
+  const double sigma2 = sum_r2 / std::max(1.0, 3.0 * static_cast<double>(q.size()) - 7.0);
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(j);
+  const double smallest = eig.eigenvalues()(0);  // ascending: the weakest axis first
+  if (!(smallest > 0)) return;                    // collinear: unbounded
+  eval->alignment_rotation_sigma_deg = std::sqrt(sigma2 / smallest) * 180.0 / M_PI;
+  eval->alignment_rotation_sigma_axis = eig.eigenvectors().col(0);
+}
+
+}  // namespace
+
 StatusOr<CameraEvaluation> EvaluateCameras(
     const std::vector<NamedPose>& estimated,
     const std::vector<NamedPose>& ground_truth,
@@ -542,8 +579,8 @@ StatusOr<CameraEvaluation> EvaluateCameras(
     const NamedPose& est = estimated[matches[i].second];
     ImageEvaluation image;
     image.name = gt.name;
-    image.center_error =
-        (gt_centres[i] - eval.gt_from_estimated * est_centres[i]).norm();
+    image.center_residual = gt_centres[i] - eval.gt_from_estimated * est_centres[i];
+    image.center_error = image.center_residual.norm();
     const Rigid3 aligned =
         eval.gt_from_estimated.TransformPose(est.cam_from_world);
     image.rotation_error_deg = RotationAngleDeg(gt.cam_from_world.rotation *
@@ -560,6 +597,7 @@ StatusOr<CameraEvaluation> EvaluateCameras(
   eval.rotation_error = Stats(rotation_errors);
   eval.shared_rotation_deg =
       RotationAngleDeg(Eigen::Quaterniond(NearestRotation(world_error_sum)));
+  AlignmentRotationSigma(gt_centres, eval.images, &eval);
 
   std::vector<double> relative_errors;
   for (size_t i = 0; i < matches.size(); ++i) {

@@ -38,6 +38,9 @@ struct CameraEvaluationOptions {
 struct ImageEvaluation {
   std::string name;
   double center_error = 0.0;
+  // Ground-truth centre minus the aligned estimated centre (ground-truth
+  // frame and units); its norm is center_error.
+  Eigen::Vector3d center_residual = Eigen::Vector3d::Zero();
   double rotation_error_deg = 0.0;
   bool inlier = false;
 };
@@ -64,6 +67,14 @@ struct CameraEvaluation {
   // the centre alignment did not fix (nearly collinear centres leave the
   // rotation about their line poorly determined), not errors between cameras.
   double shared_rotation_deg = 0.0;
+  // How well the centres fix the alignment's rotation: the standard
+  // deviation (degrees) of a least-squares fit of that rotation about its
+  // least constrained axis (unit, ground-truth frame), from the inliers'
+  // centre residuals (sigma^2 = sum |r|^2 / (3n - 7)) and their spread about
+  // their centroid. Rotation errors below about twice this cannot be told
+  // from the alignment's own error. 0 with fewer than 3 inliers, or collinear ones.
+  double alignment_rotation_sigma_deg = 0.0;
+  Eigen::Vector3d alignment_rotation_sigma_axis = Eigen::Vector3d::Zero();
   std::vector<ImageEvaluation> images;
   std::vector<std::string> missing;  // in ground truth, not estimated
 };
