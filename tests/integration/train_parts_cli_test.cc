@@ -175,18 +175,23 @@ TEST(TrainPartsCli, TrainsFromPartFilesAndFindsNewObjects) {
   EXPECT_EQ(right, 4);
 }
 
-// Three views of the plate on the world plane z = 0 (rendered by the
-// plane's homography), with their cameras as a COLMAP model: detect_parts_2d
-// lifts the blobs into 3D where they lie on the plane.
-TEST(TrainPartsCli, LiftsPartsIntoThreeDWithAReconstruction) {
+// Three views of two plates side by side on the world plane z = 0 (rendered
+// by the plane's homography), with their cameras as a COLMAP model:
+// detect_parts_2d groups each plate's detections across the views and lifts
+// both plates' blobs into 3D where they lie on the plane.
+TEST(TrainPartsCli, LiftsEveryObjectIntoThreeDWithAReconstruction) {
   const std::string dir = FreshDir("lift");
   const std::string model = dir + "/plate.json";
   auto r = TrainPlateModel(dir, model);
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   std::mt19937 rng(5);
   recognition2d::Box box;
-  std::vector<Eigen::Vector2d> blobs;
-  const cv::Mat texture = recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &blobs);
+  std::vector<Eigen::Vector2d> blobs, more;
+  const cv::Mat left = recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &blobs);
+  const cv::Mat right = recognition2d::testing::SyntheticObjectImage(&rng, true, &box, &more);
+  for (const Eigen::Vector2d& b : more) blobs.push_back(b + Eigen::Vector2d(left.cols, 0));
+  cv::Mat texture;
+  cv::hconcat(left, right, texture);
   const double s = 0.005;  // metres per texture pixel: texture pixel (u, v) is world (s u, s v, 0)
   const std::string views = dir + "/views", sparse = dir + "/sparse";
   fs::create_directories(views);
@@ -195,11 +200,11 @@ TEST(TrainPartsCli, LiftsPartsIntoThreeDWithAReconstruction) {
   Camera cam;
   cam.id = CameraId(1);
   cam.model = CameraModelId::kPinhole;
-  cam.width = 320;
-  cam.height = 320;
-  cam.params = {400, 400, 160, 160};
+  cam.width = 800;
+  cam.height = 400;
+  cam.params = {400, 400, 400, 200};
   rec.cameras().Insert(cam.id, cam);
-  const Eigen::Vector3d target(s * 80, s * 80, 0);
+  const Eigen::Vector3d target(s * 160, s * 80, 0);
   const double xs[] = {-0.35, 0.0, 0.3};
   for (int i = 0; i < 3; ++i) {
     const Eigen::Vector3d centre = target + Eigen::Vector3d(xs[i], 0.1 * (i - 1), -1.0);
@@ -218,7 +223,7 @@ TEST(TrainPartsCli, LiftsPartsIntoThreeDWithAReconstruction) {
     rec.images().Insert(im.id, im);
     // Texture (OpenCV pixel centres) -> image (COLMAP centres minus 0.5).
     Eigen::Matrix3d k;
-    k << 400, 0, 160, 0, 400, 160, 0, 0, 1;
+    k << 400, 0, 400, 0, 400, 200, 0, 0, 1;
     Eigen::Matrix3d rt;
     rt.col(0) = rot.col(0) * s;
     rt.col(1) = rot.col(1) * s;
@@ -230,7 +235,7 @@ TEST(TrainPartsCli, LiftsPartsIntoThreeDWithAReconstruction) {
     for (int a = 0; a < 3; ++a)
       for (int b = 0; b < 3; ++b) hm.at<double>(a, b) = h(a, b);
     cv::Mat out;
-    cv::warpPerspective(texture, out, hm, cv::Size(320, 320), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
+    cv::warpPerspective(texture, out, hm, cv::Size(800, 400), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
                         cv::Scalar::all(100));
     ASSERT_TRUE(cv::imwrite(views + "/" + im.name, out));
   }
@@ -239,26 +244,45 @@ TEST(TrainPartsCli, LiftsPartsIntoThreeDWithAReconstruction) {
   std::ofstream(config) << "version: 1\nworkspace: " << dir << "/ws\nstages:\n"
                         << "  - import_model: {path: " << sparse << "}\n"
                         << "  - import_images: {path: " << views << "}\n"
-                        << "  - detect_parts_2d: {model: " << model << ", max_detections: 1}\n";
+                        << "  - detect_parts_2d: {model: " << model << ", max_detections: 4}\n";
   r = RunPercept({"run", config});
   ASSERT_EQ(r.exit_code, 0) << r.out << r.err;
   std::ifstream f(dir + "/ws/detect_parts_2d/detections.json");
   ASSERT_TRUE(f.good());
   const nlohmann::json j = nlohmann::json::parse(f);
   ASSERT_TRUE(j.contains("parts_3d")) << j.dump(1);
-  std::map<std::string, Eigen::Vector3d> lifted;
+  // Every lifted blob against the nearest true blob; both plates' two blobs
+  // must be there, each from one object whose views agree.
+  std::map<int, std::map<std::string, Eigen::Vector3d>> objects;
   for (const auto& p : j["parts_3d"])
-    lifted[p["part"].get<std::string>()] =
+    objects[p["object"].get<int>()][p["part"].get<std::string>()] =
         Eigen::Vector3d(p["xyz"][0].get<double>(), p["xyz"][1].get<double>(), p["xyz"][2].get<double>());
-  ASSERT_TRUE(lifted.count("left_blob") && lifted.count("right_blob")) << j["parts_3d"].dump(1);
-  for (int b = 0; b < 2; ++b) {
-    const Eigen::Vector3d truth(s * blobs[static_cast<size_t>(b)].x(), s * blobs[static_cast<size_t>(b)].y(), 0);
-    const Eigen::Vector3d got = lifted[b == 0 ? "left_blob" : "right_blob"];
-    std::printf("blob %d: lifted %.4f %.4f %.4f, truth %.4f %.4f 0, error %.1f mm\n", b, got.x(), got.y(), got.z(),
-                truth.x(), truth.y(), 1000 * (got - truth).norm());
-    // Part boxes sit on the cells of the part level, about 30 mm on the plane here.
-    EXPECT_LT((got - truth).norm(), 0.02);
+  std::vector<int> found(blobs.size(), 0);
+  for (const auto& [id, parts] : objects) {
+    for (const char* name : {"left_blob", "right_blob"}) {
+      if (!parts.count(name)) continue;
+      const Eigen::Vector3d got = parts.at(name);
+      size_t nearest = 0;
+      double best = 1e9;
+      for (size_t b = 0; b < blobs.size(); ++b) {
+        const double d = (got - Eigen::Vector3d(s * blobs[b].x(), s * blobs[b].y(), 0)).norm();
+        if (d < best) best = d, nearest = b;
+      }
+      std::printf("object %d %s: lifted %.4f %.4f %.4f, nearest true blob %zu at %.1f mm\n", id, name, got.x(),
+                  got.y(), got.z(), nearest, 1000 * best);
+      // Part boxes are quantised to the cells of the part level and each view's
+      // may be a cell off, so the lifted centres land within 35 mm (measured
+      // 11-28 mm; the textures also depend on OpenCV's global RNG, so on the
+      // tests run before in the process); a plate's blobs are about 100 mm
+      // apart, the two plates 800 mm.
+      EXPECT_LT(best, 0.035) << "object " << id << " " << name;
+      // The left blob of a plate is blob 0 or 2, its right blob 1 or 3.
+      EXPECT_EQ(nearest % 2, std::string(name) == "left_blob" ? 0u : 1u) << "object " << id << " " << name;
+      ++found[nearest];
+    }
   }
+  EXPECT_EQ(objects.size(), 2u) << j["parts_3d"].dump(1);
+  for (size_t b = 0; b < blobs.size(); ++b) EXPECT_EQ(found[b], 1) << "blob " << b << "\n" << j["parts_3d"].dump(1);
 }
 
 TEST(TrainPartsCli, BadFoldersAndConfigKeysExitTwo) {

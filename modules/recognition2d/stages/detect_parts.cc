@@ -1,9 +1,9 @@
 // detect_parts_2d: images + a part model -> detections.json (boxes, part
 // placements, scores per image) and, with `visualize`, one PNG per image with
 // the root box, the part boxes and the springs (parent centre to part centre).
-// With a reconstruction, the best detection of every registered image is
-// lifted into 3D: the centres of its root and parts, seen in several views,
-// are triangulated (`parts_3d` in detections.json).
+// With a reconstruction, the detections of the registered images are grouped
+// into objects across views and lifted into 3D: the centres of each object's
+// root and parts are triangulated (`parts_3d` in detections.json).
 #include <cmath>
 #include <filesystem>
 #include <limits>
@@ -36,48 +36,115 @@ json BoxJson(const Box& b) { return {b.x1, b.y1, b.x2, b.y2}; }
 
 Eigen::Vector2d Centre(const Box& b) { return {0.5 * (b.x1 + b.x2), 0.5 * (b.y1 + b.y2)}; }
 
-// The best detection of one registered view.
+// The detections of one registered view.
 struct LiftView {
   const Camera* camera = nullptr;
   Rigid3 cam_from_world;
-  const Detection* detection = nullptr;
+  const std::vector<Detection>* detections = nullptr;
 };
 
-// Per component seen in two or more views: the root's and every part's box
-// centres triangulated robustly. Boxes and cameras share COLMAP's pixel
-// convention (the top-left pixel's centre is (0.5, 0.5)).
+// The root's centre (k = -1) or part k's.
+Eigen::Vector2d PointOf(const Detection& d, int k) {
+  return Centre(k < 0 ? d.box : d.parts[static_cast<size_t>(k)].box);
+}
+
+// Points (root and parts) of two detections of one component that
+// triangulate with both views as inliers.
+int PairSupport(const LiftView& va, const Detection& a, const LiftView& vb, const Detection& b,
+                const geometry::TriangulationOptions& topt) {
+  int support = 0;
+  for (int k = -1; k < static_cast<int>(a.parts.size()); ++k) {
+    const geometry::TriangulationResult t = geometry::TriangulateTrack(
+        {va.camera, vb.camera}, {va.cam_from_world, vb.cam_from_world}, {PointOf(a, k), PointOf(b, k)}, topt);
+    if (t.success && t.inlier_mask[0] && t.inlier_mask[1]) ++support;
+  }
+  return support;
+}
+
+// Every object seen in two or more views: the detections are grouped
+// greedily, best score first; a detection not yet taken seeds an object, and
+// every other view adds its untaken detection of the same component that
+// agrees with the seed on most points (root and part centres that
+// triangulate within max_error_px in both views; at least half of them, and
+// two). A member takes with it the detections of its view that mostly lie on
+// it. Each object's root and part centres are then triangulated robustly
+// over its views. Boxes and cameras share COLMAP's pixel convention (the
+// top-left pixel's centre is (0.5, 0.5)).
 json LiftToThreeD(const recognition2d::PartModel& model, const std::vector<LiftView>& views, double max_error_px,
-                  uint64_t seed, size_t* lifted) {
+                  uint64_t seed, size_t* lifted, size_t* objects) {
+  geometry::TriangulationOptions topt;
+  topt.max_error_px = max_error_px;
+  topt.seed = seed;
+  struct Ref {
+    size_t view, det;
+  };
+  std::vector<Ref> order;
+  std::vector<std::vector<char>> taken(views.size());
+  for (size_t v = 0; v < views.size(); ++v) {
+    taken[v].assign(views[v].detections->size(), 0);
+    for (size_t d = 0; d < views[v].detections->size(); ++d) order.push_back({v, d});
+  }
+  auto det = [&](const Ref& r) -> const Detection& { return (*views[r.view].detections)[r.det]; };
+  std::stable_sort(order.begin(), order.end(), [&](const Ref& x, const Ref& y) { return det(x).score > det(y).score; });
   json out = json::array();
-  for (size_t c = 0; c < model.components.size(); ++c) {
-    std::vector<const LiftView*> seen;
-    for (const LiftView& v : views)
-      if (v.detection->component == static_cast<int>(c)) seen.push_back(&v);
-    if (seen.size() < 2) continue;
-    const recognition2d::Component& comp = model.components[c];
+  for (const Ref& s : order) {
+    if (taken[s.view][s.det]) continue;
+    const Detection& seed_det = det(s);
+    const int points = static_cast<int>(seed_det.parts.size()) + 1;
+    const int need = std::max(2, (points + 1) / 2);
+    std::vector<Ref> members = {s};
+    for (size_t v = 0; v < views.size(); ++v) {
+      if (v == s.view) continue;
+      int best_support = 0;
+      size_t best = 0;
+      for (size_t d = 0; d < views[v].detections->size(); ++d) {
+        const Detection& cand = (*views[v].detections)[d];
+        if (taken[v][d] || cand.component != seed_det.component) continue;
+        const int support = PairSupport(views[s.view], seed_det, views[v], cand, topt);
+        if (support > best_support) {  // ties: the better score, met first
+          best_support = support;
+          best = d;
+        }
+      }
+      if (best_support >= need) members.push_back({v, best});
+    }
+    if (members.size() < 2) continue;
+    // Taken with each member: the other detections of its view that mostly
+    // lie on it (larger or shifted boxes around the same object), so that
+    // they cannot make a second copy of the object.
+    for (const Ref& m : members) {
+      const Box& a = det(m).box;
+      for (size_t d = 0; d < views[m.view].detections->size(); ++d) {
+        const Box& b = (*views[m.view].detections)[d].box;
+        const double iw = std::min(a.x2, b.x2) - std::max(a.x1, b.x1), ih = std::min(a.y2, b.y2) - std::max(a.y1, b.y1);
+        const double smaller = std::min(a.area(), b.area());
+        if (d == m.det || (iw > 0 && ih > 0 && iw * ih > 0.5 * smaller)) taken[m.view][d] = 1;
+      }
+    }
+    const recognition2d::Component& comp = model.components[static_cast<size_t>(seed_det.component)];
+    bool any = false;
     for (int k = -1; k < static_cast<int>(comp.parts.size()); ++k) {
       std::vector<const Camera*> cameras;
       std::vector<Rigid3> poses;
       std::vector<Eigen::Vector2d> pixels;
-      for (const LiftView* v : seen) {
-        const Box& b = k < 0 ? v->detection->box : v->detection->parts[static_cast<size_t>(k)].box;
-        cameras.push_back(v->camera);
-        poses.push_back(v->cam_from_world);
-        pixels.push_back(Centre(b));
+      for (const Ref& m : members) {
+        cameras.push_back(views[m.view].camera);
+        poses.push_back(views[m.view].cam_from_world);
+        pixels.push_back(PointOf(det(m), k));
       }
-      geometry::TriangulationOptions topt;
-      topt.max_error_px = max_error_px;
-      topt.seed = seed;
       const geometry::TriangulationResult t = geometry::TriangulateTrack(cameras, poses, pixels, topt);
       if (!t.success) continue;
       ++*lifted;
-      out.push_back({{"component", c},
+      any = true;
+      out.push_back({{"object", *objects},
+                     {"component", seed_det.component},
                      {"part", k < 0 ? std::string("root") : comp.parts[static_cast<size_t>(k)].name},
                      {"xyz", {t.point.x(), t.point.y(), t.point.z()}},
-                     {"views", seen.size()},
+                     {"views", members.size()},
                      {"inliers", std::count(t.inlier_mask.begin(), t.inlier_mask.end(), true)},
                      {"max_angle_deg", t.max_angle_deg}});
     }
+    if (any) ++*objects;
   }
   return out;
 }
@@ -142,7 +209,7 @@ Status Run(pipeline::StageContext& ctx) {
                              ReadColmapModel(ctx.InputPath("reconstruction"), ColmapFormat::kBinary));
     reconstruction = std::move(r);
   }
-  // Kept for the lifting: every image's detections, and its registered view.
+  // Kept for the lifting: the detections of every registered image, and its view.
   std::vector<std::vector<Detection>> kept;
   std::vector<LiftView> lift_views;
   const std::string model_path = p["model"];
@@ -228,14 +295,16 @@ Status Run(pipeline::StageContext& ctx) {
               {"box_convention", "[x1, y1, x2, y2] in pixels, x2 and y2 exclusive, origin at the "
                                  "top-left corner of the top-left pixel"},
               {"images", std::move(images)}};
-  size_t lifted = 0;
+  size_t lifted = 0, objects = 0;
   if (reconstruction) {
-    for (size_t i = 0; i < lift_views.size(); ++i) lift_views[i].detection = &kept[i].front();
-    out["parts_3d"] = LiftToThreeD(model, lift_views, p["lift_max_error_px"], ctx.seed(), &lifted);
-    out["parts_3d_convention"] = "world coordinates of the reconstruction; each from the best detection of "
-                                 "every registered image, triangulated robustly (inliers within lift_max_error_px)";
-    spdlog::info("detect_parts_2d: {} of the model's root and parts lifted into 3D from {} registered views",
-                 lifted, lift_views.size());
+    for (size_t i = 0; i < lift_views.size(); ++i) lift_views[i].detections = &kept[i];
+    out["parts_3d"] = LiftToThreeD(model, lift_views, p["lift_max_error_px"], ctx.seed(), &lifted, &objects);
+    out["parts_3d_convention"] =
+        "world coordinates of the reconstruction; per object (detections of one component grouped across the "
+        "registered images, at most one per image, by the agreement of their root and part centres), each "
+        "centre triangulated robustly (inliers within lift_max_error_px)";
+    spdlog::info("detect_parts_2d: {} objects lifted into 3D ({} root and part centres) from {} registered views",
+                 objects, lifted, lift_views.size());
   }
   PERCEPT_RETURN_IF_ERROR(WriteFileAtomic(ctx.output_dir() + "/detections.json", out.dump(2) + "\n"));
   ctx.AddOutput("detections", "detections.json");
@@ -244,7 +313,10 @@ Status Run(pipeline::StageContext& ctx) {
                    {"detections", total},
                    {"too_small", too_small}};
   if (total > 0) ctx.metrics()["best_score"] = best_score;
-  if (reconstruction) ctx.metrics()["parts_3d"] = lifted;
+  if (reconstruction) {
+    ctx.metrics()["parts_3d"] = lifted;
+    ctx.metrics()["objects_3d"] = objects;
+  }
   spdlog::info("detect_parts_2d: {} detections in {} images ({} too small for the model)", total,
                list.images.size(), too_small);
   return Status::Ok();
@@ -256,7 +328,7 @@ pipeline::StageDef DetectParts2dStage() {
   pipeline::StageDef def;
   def.type = "detect_parts_2d";
   def.module = "recognition2d";
-  def.version = 3;
+  def.version = 4;  // 4: every object lifted into 3D, not only the best detection per image
   def.summary = "Detects objects as parts on springs (deformable part models) in the images";
   def.params = {
       ParamSpec::Path("model", pipeline::PathKind::kExistingFile)
@@ -280,8 +352,9 @@ pipeline::StageDef DetectParts2dStage() {
                "root's; models without one are unaffected"),
       ParamSpec::Double("lift_max_error_px", 8.0)
           .Range(0.1, 1000)
-          .Doc("with a reconstruction: a view's part centre is an inlier of the 3D point within "
-               "this reprojection error (pixels)"),
+          .Doc("with a reconstruction: two views' detections belong to one object when most of "
+               "their root and part centres triangulate within this reprojection error (pixels), "
+               "and a view's centre is an inlier of the object's 3D point within it"),
       ParamSpec::Bool("visualize", false)
           .Doc("also write visualize/NAME.png: boxes (green), parts (blue), springs (yellow)"),
       ParamSpec::Int("sample_hypotheses", 0)
@@ -294,7 +367,7 @@ pipeline::StageDef DetectParts2dStage() {
           .Doc("inverse temperature of the sampled posterior: larger = closer to the best detection"),
   };
   def.inputs = {{"images", true, "the images to search"},
-                {"reconstruction", false, "lift the best detection of the registered images into 3D"}};
+                {"reconstruction", false, "lift every object seen in two or more registered images into 3D"}};
   def.outputs = {{"detections", "detections.json: per image, boxes, scores and part boxes"},
                  {"visualization", "visualize/: the drawn PNGs (empty unless visualize: true)"}};
   def.run = Run;
