@@ -573,7 +573,7 @@ int main(int argc, char** argv) {
       ->required();
   train_parts->add_option("--out", train_parts_args.out, "write the model (percept JSON) here")->required();
   train_parts->add_option("--config", train_parts_args.config,
-                          "YAML of training options (name, root_cells, part_cells, svm_c, mining_rounds, "
+                          "YAML of training options (name, components, root_cells, part_cells, svm_c, mining_rounds, "
                           "random_negatives, hard_negatives, max_negative_side, min_threshold, "
                           "false_detections_per_image)");
   AddThreadsOption(train_parts, &train_parts_args.threads);

@@ -235,7 +235,7 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
 
 // The part-model training options; errors at file:line:col.
 Status ReadPartTrainOptions(const std::string& path, recognition2d::PartTrainOptions* o) {
-  const std::vector<std::string> keys = {"name", "root_cells", "part_cells", "svm_c", "mining_rounds",
+  const std::vector<std::string> keys = {"name", "components", "root_cells", "part_cells", "svm_c", "mining_rounds",
                                          "random_negatives", "hard_negatives", "max_negative_side",
                                          "min_threshold", "false_detections_per_image"};
   return ReadOptionsFile(path, keys, [&](const std::string& key, const YAML::Node& v, const std::string& at) {
@@ -249,6 +249,7 @@ Status ReadPartTrainOptions(const std::string& path, recognition2d::PartTrainOpt
       o->name = v.as<std::string>();
       return Status::Ok();
     }
+    if (key == "components") return int_in(1, 16, &o->components);
     if (key == "root_cells") return int_in(2, 32, &o->root_cells);
     if (key == "part_cells") return int_in(2, 16, &o->part_cells);
     if (key == "mining_rounds") return int_in(0, 10, &o->mining_rounds);

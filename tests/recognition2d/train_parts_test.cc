@@ -126,5 +126,88 @@ TEST(TrainPartModel, LearnsASyntheticTwoPartObject) {
   EXPECT_GE(right, 9);
 }
 
+// A mixture as voc-release starts one: plates half as high as wide and
+// plates 1.8 times as high, 24 of each. With two components split by aspect
+// each gets a root of its shape, and new plates of either shape are boxed
+// better than by one component of the median aspect.
+TEST(TrainPartModel, TwoComponentsSplitByAspectFitBothShapes) {
+  const std::string dir = (fs::path(::testing::TempDir()) / "train_parts_mixture").string();
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  std::mt19937 rng(11);
+  std::vector<AnnotatedObject> objects;
+  std::vector<std::string> negatives;
+  for (int i = 0; i < 48; ++i) {
+    AnnotatedObject o;
+    const cv::Mat im = testing::SyntheticObjectImage(&rng, true, &o.box, &o.parts, i % 2 ? 1.8 : 0.5);
+    o.image_path = dir + "/pos" + std::to_string(i) + ".png";
+    ASSERT_TRUE(cv::imwrite(o.image_path, im));
+    objects.push_back(o);
+  }
+  for (int i = 0; i < 6; ++i) {
+    negatives.push_back(dir + "/neg" + std::to_string(i) + ".png");
+    Box unused;
+    std::vector<Eigen::Vector2d> none;
+    ASSERT_TRUE(cv::imwrite(negatives.back(), testing::SyntheticObjectImage(&rng, false, &unused, &none)));
+  }
+  std::vector<std::pair<Box, double>> tests;  // truth, aspect
+  for (int i = 0; i < 12; ++i) {
+    Box truth;
+    std::vector<Eigen::Vector2d> parts;
+    const double aspect = i % 2 ? 1.8 : 0.5;
+    ASSERT_TRUE(cv::imwrite(dir + "/test" + std::to_string(i) + ".png",
+                            testing::SyntheticObjectImage(&rng, true, &truth, &parts, aspect)));
+    tests.push_back({truth, aspect});
+  }
+  PartTrainOptions opt;
+  opt.root_cells = 5;
+  opt.part_cells = 3;
+  opt.threads = 2;
+  // Mean IoU of the best detection with the truth, and how often the best
+  // detection is by the component of the plate's shape.
+  auto evaluate = [&](const PartModel& model, double* mean_iou, int* shape_component) {
+    *mean_iou = 0;
+    *shape_component = 0;
+    for (size_t i = 0; i < tests.size(); ++i) {
+      StatusOr<Image> im = ReadImage(dir + "/test" + std::to_string(i) + ".png");
+      ASSERT_TRUE(im.ok());
+      DetectOptions dop;
+      dop.use_model_threshold = false;
+      dop.threshold = -1e9;
+      const std::vector<Detection> d = DetectParts(model, *im, dop);
+      ASSERT_FALSE(d.empty());
+      *mean_iou += IoU(d[0].box, tests[i].first) / static_cast<double>(tests.size());
+      const FeatureMap& root = model.components[static_cast<size_t>(d[0].component)].root;
+      if ((root.height > root.width) == (tests[i].second > 1)) ++*shape_component;
+    }
+  };
+  opt.components = 2;
+  PartTrainReport report;
+  StatusOr<PartModel> mixture = TrainPartModel(objects, negatives, opt, &report);
+  ASSERT_TRUE(mixture.ok()) << mixture.status().message();
+  ASSERT_EQ(mixture->components.size(), 2u);
+  EXPECT_EQ(report.training_error.size(), 6u);  // root and two parts per component
+  // Sorted by aspect: the wide plates' component first, then the tall ones'.
+  EXPECT_GT(mixture->components[0].root.width, mixture->components[0].root.height);
+  EXPECT_GT(mixture->components[1].root.height, mixture->components[1].root.width);
+  double mixture_iou = 0;
+  int right_component = 0;
+  evaluate(*mixture, &mixture_iou, &right_component);
+  opt.components = 1;
+  StatusOr<PartModel> single = TrainPartModel(objects, negatives, opt, nullptr);
+  ASSERT_TRUE(single.ok()) << single.status().message();
+  double single_iou = 0;
+  int unused = 0;
+  evaluate(*single, &single_iou, &unused);
+  std::printf("mean IoU of the best detection: two components %.3f (%d of 12 by the plate's shape), one %.3f\n",
+              mixture_iou, right_component, single_iou);
+  EXPECT_GE(right_component, 11);
+  EXPECT_GT(mixture_iou, 0.7);
+  EXPECT_GT(mixture_iou, single_iou + 0.1);
+  // Too few objects per component is refused.
+  opt.components = 5;
+  EXPECT_EQ(TrainPartModel(objects, negatives, opt, nullptr).status().code(), StatusCode::kInvalidArgument);
+}
+
 }  // namespace
 }  // namespace percept::recognition2d

@@ -289,29 +289,15 @@ double AveragePrecision(std::vector<ScoredBox> detections, const std::vector<std
   return ap;
 }
 
-StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
-                                   const std::vector<std::string>& negative_images,
-                                   const PartTrainOptions& options, PartTrainReport* report) {
-  PartTrainReport rep;
-  if (objects.size() < 10) return InvalidArgument("train-parts: need at least 10 annotated objects, got " + std::to_string(objects.size()));
-  const size_t nparts = objects[0].parts.size();
-  for (const AnnotatedObject& o : objects) {
-    if (o.parts.size() != nparts)
-      return InvalidArgument("train-parts: " + o.image_path + ": " + std::to_string(o.parts.size()) +
-                             " parts, the first object has " + std::to_string(nparts));
-    if (!(o.box.width() > 0 && o.box.height() > 0)) return InvalidArgument("train-parts: " + o.image_path + ": empty box");
-  }
-  if (!options.parents.empty() && options.parents.size() != nparts)
-    return InvalidArgument("train-parts: parents: expected one per part (" + std::to_string(nparts) + ")");
-  const int threads = ResolveThreads(options.threads, objects.size());
-  std::mt19937 rng(7u);
+namespace {
 
-  // The model's skeleton: root size from the boxes' median aspect.
+// One component's root and parts (filters still zero): the root's size from
+// the median aspect of its objects' boxes.
+StatusOr<Component> ComponentSkeleton(const std::vector<const AnnotatedObject*>& objects, size_t nparts,
+                                      const PartTrainOptions& options, int interval) {
   std::vector<double> aspects;
-  for (const AnnotatedObject& o : objects) aspects.push_back(o.box.height() / o.box.width());
+  for (const AnnotatedObject* o : objects) aspects.push_back(o->box.height() / o->box.width());
   const double aspect = Percentile(aspects, 0.5);
-  PartModel model;
-  model.name = options.name;
   Component comp;
   const int long_side = std::max(2, options.root_cells);
   const int rw = aspect <= 1 ? long_side : std::max(2, static_cast<int>(std::lround(long_side / aspect)));
@@ -322,12 +308,32 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
     p.name = i < options.part_names.size() ? options.part_names[i] : "part" + std::to_string(i);
     p.parent = options.parents.empty() ? -1 : options.parents[i];
     if (p.parent >= static_cast<int>(i)) return InvalidArgument("train-parts: parents: part " + std::to_string(i) + " must come after its parent");
-    p.level_offset = p.parent < 0 ? model.interval : 0;
+    p.level_offset = p.parent < 0 ? interval : 0;
     p.filter = FeatureMap(options.part_cells, options.part_cells);
     comp.parts.push_back(p);
   }
-  model.components.push_back(comp);
-  const int interval = model.interval;
+  return comp;
+}
+
+// What training one component leaves for the report.
+struct ComponentReport {
+  int objects = 0;
+  std::vector<int> negatives;
+  std::vector<double> training_error;
+  std::vector<double> positive_scores;  // its training objects' scores at their annotation
+};
+
+// Trains component `ci` of `model` (its skeleton in place) on its objects:
+// positives at the pyramid level fitting each box, random and hard negatives
+// from the negative pyramids, one linear SVM per filter calibrated to a
+// log-likelihood ratio, and the springs by maximum likelihood.
+Status TrainComponent(const std::vector<const AnnotatedObject*>& objects,
+                      const std::vector<FeaturePyramid>& negatives, const PartTrainOptions& options, int threads,
+                      size_t ci, std::mt19937* rng, PartModel* model, ComponentReport* rep) {
+  const int interval = model->interval;
+  const size_t nparts = model->components[ci].parts.size();
+  const int rw = model->components[ci].root.width, rh = model->components[ci].root.height;
+  const std::string what = model->components.size() > 1 ? "component " + std::to_string(ci) + ": " : "";
 
   // Positives: root and part windows at the pyramid level fitting each box.
   std::vector<FilterData> filters(1 + nparts);
@@ -344,13 +350,13 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
   };
   std::vector<Positive> positives(objects.size());
   PERCEPT_RETURN_IF_ERROR(ParallelFor(objects.size(), threads, [&](size_t oi, int) {
-    const AnnotatedObject& o = objects[oi];
+    const AnnotatedObject& o = *objects[oi];
     StatusOr<Image> im = ReadImage(o.image_path);
     if (!im.ok()) {
       spdlog::warn("train-parts: skipped {}", im.status().message());
       return Status::Ok();
     }
-    const FeaturePyramid p = BuildPyramidFor(model, *im, 1);
+    const FeaturePyramid p = BuildPyramidFor(*model, *im, 1);
     size_t best = 0;
     double best_err = 1e9;
     for (size_t l = static_cast<size_t>(interval); l < p.levels.size(); ++l) {
@@ -374,7 +380,7 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
     std::mt19937 local(static_cast<unsigned>(oi) * 2654435761u + 1u);
     std::uniform_int_distribution<int> shift(-options.part_cells, options.part_cells);
     for (size_t i = 0; i < nparts; ++i) {
-      const Part& part = model.components[0].parts[i];
+      const Part& part = model->components[ci].parts[i];
       cells[i] = {static_cast<int>(std::lround(o.parts[i].x() / p.levels[pl].cell_pixels - 1.0 + p.pad_x - half)),
                   static_cast<int>(std::lround(o.parts[i].y() / p.levels[pl].cell_pixels - 1.0 + p.pad_y - half))};
       if (!Window(p.levels[pl].features, cells[i].x(), cells[i].y(), options.part_cells, options.part_cells, &q.parts[i]))
@@ -404,7 +410,7 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
   std::vector<std::vector<Eigen::Vector2d>> offsets(nparts);  // per part, per used object
   for (Positive& q : positives) {
     if (!q.used) continue;
-    ++rep.objects;
+    ++rep->objects;
     filters[0].pos.push_back(std::move(q.root));
     for (size_t i = 0; i < nparts; ++i) {
       filters[1 + i].pos.push_back(std::move(q.parts[i]));
@@ -412,36 +418,21 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
       for (Features& f : q.near_misses[i]) filters[1 + i].neg.push_back(std::move(f));
     }
   }
-  rep.skipped = static_cast<int>(objects.size()) - rep.objects;
-  if (rep.objects < 10) return FailedPrecondition("train-parts: fewer than 10 objects fit a pyramid level");
+  if (rep->objects < 10)
+    return FailedPrecondition("train-parts: " + what + "fewer than 10 objects fit a pyramid level");
 
-  // Negative pyramids (shrunk), random windows.
-  std::vector<FeaturePyramid> negatives;
-  for (const std::string& path : negative_images) {
-    StatusOr<Image> im = ReadImage(path);
-    if (!im.ok()) {
-      spdlog::warn("train-parts: skipped negative {}", im.status().message());
-      continue;
-    }
-    const double s = std::min(1.0, static_cast<double>(options.max_negative_side) / std::max(im->width, im->height));
-    const Image small = s < 1 ? ResizeImage(*im, std::max(1, static_cast<int>(im->width * s)),
-                                            std::max(1, static_cast<int>(im->height * s)))
-                              : *im;
-    negatives.push_back(BuildPyramidFor(model, small, threads));
-  }
-  rep.negative_images = static_cast<int>(negatives.size());
-  if (negatives.empty()) return InvalidArgument("train-parts: no readable negative image");
+  // Random negative windows.
   for (const FeaturePyramid& p : negatives) {
     for (FilterData& f : filters) {
       const auto [first, last] = FilterLevels(f, p, interval);
       if (first >= last) continue;
       std::uniform_int_distribution<size_t> lev(first, last - 1);
       for (int k = 0; k < options.random_negatives; ++k) {
-        const FeatureMap& m = p.levels[lev(rng)].features;
+        const FeatureMap& m = p.levels[lev(*rng)].features;
         if (m.width < f.w || m.height < f.h) continue;
         std::uniform_int_distribution<int> ux(0, m.width - f.w), uy(0, m.height - f.h);
         Features win;
-        if (Window(m, ux(rng), uy(rng), f.w, f.h, &win)) f.neg.push_back(std::move(win));
+        if (Window(m, ux(*rng), uy(*rng), f.w, f.h, &win)) f.neg.push_back(std::move(win));
       }
     }
   }
@@ -450,7 +441,7 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
   std::vector<Svm> svms(filters.size());
   for (int round = 0; round <= options.mining_rounds; ++round) {
     PERCEPT_RETURN_IF_ERROR(ParallelFor(filters.size(), threads, [&](size_t fi, int) {
-      std::mt19937 local(static_cast<unsigned>(fi) * 31u + static_cast<unsigned>(round));
+      std::mt19937 local(static_cast<unsigned>(fi) * 31u + static_cast<unsigned>(round) + 7919u * static_cast<unsigned>(ci));
       svms[fi] = TrainSvm(filters[fi].pos, filters[fi].neg, options.svm_c, &local);
       return Status::Ok();
     }));
@@ -464,7 +455,7 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
       }));
     }
   }
-  Component& c = model.components[0];
+  Component& c = model->components[ci];
   double bias = 0;
   for (size_t fi = 0; fi < filters.size(); ++fi) {
     const FilterData& f = filters[fi];
@@ -473,17 +464,17 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
     for (const Features& x : f.neg) sn.push_back(svms[fi].Score(x));
     const double wrong = static_cast<double>(std::count_if(sp.begin(), sp.end(), [](double s) { return s < 0; }) +
                                              std::count_if(sn.begin(), sn.end(), [](double s) { return s >= 0; }));
-    rep.training_error.push_back(wrong / static_cast<double>(sp.size() + sn.size()));
-    rep.negatives.push_back(static_cast<int>(sn.size()));
+    rep->training_error.push_back(wrong / static_cast<double>(sp.size() + sn.size()));
+    rep->negatives.push_back(static_cast<int>(sn.size()));
     const std::array<double, 2> ab = Platt(sp, sn);
     // log-odds minus the training prior: a log-likelihood ratio.
     const double prior = std::log(static_cast<double>(sp.size()) / static_cast<double>(sn.size()));
     FeatureMap& filter = fi == 0 ? c.root : c.parts[fi - 1].filter;
     for (size_t k = 0; k < filter.data.size(); ++k) filter.data[k] = static_cast<float>(ab[0] * svms[fi].w[k]);
     bias += ab[0] * svms[fi].b + ab[1] - prior;
-    spdlog::info("train-parts: filter {} ({}x{} cells): {} positives, {} negatives, training error {:.3f}",
+    spdlog::info("train-parts: {}filter {} ({}x{} cells): {} positives, {} negatives, training error {:.3f}", what,
                  fi == 0 ? std::string("root") : c.parts[fi - 1].name, f.w, f.h, sp.size(), sn.size(),
-                 rep.training_error.back());
+                 rep->training_error.back());
   }
   c.bias = bias;
   // Springs by maximum likelihood: a Gaussian per axis of the part's offset.
@@ -500,26 +491,92 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
     part.deformation = {1.0 / (2 * var.x()), -delta.x() / var.x(), 1.0 / (2 * var.y()), -delta.y() / var.y()};
   }
   // The training objects' scores at their annotation (reported).
-  {
-    std::vector<double> scores;
-    for (size_t k = 0; k < filters[0].pos.size(); ++k) {
-      double s = c.bias;
-      auto dot = [](const FeatureMap& f, const Features& x) {
-        double v = 0;
-        for (size_t j = 0; j < x.size(); ++j) v += double(f.data[j]) * x[j];
-        return v;
-      };
-      s += dot(c.root, filters[0].pos[k]);
-      for (size_t i = 0; i < nparts; ++i) {
-        const Part& part = c.parts[i];
-        const Eigen::Vector2d t = part.anchor.cast<double>() - offsets[i][k];
-        s += dot(part.filter, filters[1 + i].pos[k]) - part.DeformationCost(t.x(), t.y());
-      }
-      scores.push_back(s);
+  auto dot = [](const FeatureMap& f, const Features& x) {
+    double v = 0;
+    for (size_t j = 0; j < x.size(); ++j) v += double(f.data[j]) * x[j];
+    return v;
+  };
+  for (size_t k = 0; k < filters[0].pos.size(); ++k) {
+    double s = c.bias + dot(c.root, filters[0].pos[k]);
+    for (size_t i = 0; i < nparts; ++i) {
+      const Part& part = c.parts[i];
+      const Eigen::Vector2d t = part.anchor.cast<double>() - offsets[i][k];
+      s += dot(part.filter, filters[1 + i].pos[k]) - part.DeformationCost(t.x(), t.y());
     }
-    rep.positive_threshold = Percentile(scores, 1.0 - options.threshold_recall);
-    rep.positive_median = Percentile(scores, 0.5);
+    rep->positive_scores.push_back(s);
   }
+  return Status::Ok();
+}
+
+}  // namespace
+
+StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
+                                   const std::vector<std::string>& negative_images,
+                                   const PartTrainOptions& options, PartTrainReport* report) {
+  PartTrainReport rep;
+  if (objects.size() < 10) return InvalidArgument("train-parts: need at least 10 annotated objects, got " + std::to_string(objects.size()));
+  const size_t nparts = objects[0].parts.size();
+  for (const AnnotatedObject& o : objects) {
+    if (o.parts.size() != nparts)
+      return InvalidArgument("train-parts: " + o.image_path + ": " + std::to_string(o.parts.size()) +
+                             " parts, the first object has " + std::to_string(nparts));
+    if (!(o.box.width() > 0 && o.box.height() > 0)) return InvalidArgument("train-parts: " + o.image_path + ": empty box");
+  }
+  if (!options.parents.empty() && options.parents.size() != nparts)
+    return InvalidArgument("train-parts: parents: expected one per part (" + std::to_string(nparts) + ")");
+  if (options.components < 1 || options.components * 10 > static_cast<int>(objects.size()))
+    return InvalidArgument("train-parts: components: " + std::to_string(options.components) +
+                           " needs at least 10 annotated objects each, there are " + std::to_string(objects.size()));
+  const int threads = ResolveThreads(options.threads, objects.size());
+  std::mt19937 rng(7u);
+
+  // The mixture, as voc-release starts it: the objects sorted by the aspect
+  // of their boxes and cut into equal groups, one component each.
+  std::vector<size_t> by_aspect(objects.size());
+  std::iota(by_aspect.begin(), by_aspect.end(), size_t{0});
+  auto aspect = [&](size_t i) { return objects[i].box.height() / objects[i].box.width(); };
+  std::stable_sort(by_aspect.begin(), by_aspect.end(), [&](size_t x, size_t y) { return aspect(x) < aspect(y); });
+  const size_t k = static_cast<size_t>(options.components);
+  std::vector<size_t> group_of(objects.size());
+  for (size_t r = 0; r < by_aspect.size(); ++r) group_of[by_aspect[r]] = r * k / by_aspect.size();
+  std::vector<std::vector<const AnnotatedObject*>> groups(k);  // each in the objects' order
+  for (size_t i = 0; i < objects.size(); ++i) groups[group_of[i]].push_back(&objects[i]);
+  PartModel model;
+  model.name = options.name;
+  for (const auto& g : groups) {
+    PERCEPT_ASSIGN_OR_RETURN(Component comp, ComponentSkeleton(g, nparts, options, model.interval));
+    model.components.push_back(std::move(comp));
+  }
+
+  // Negative pyramids (shrunk), shared by the components.
+  std::vector<FeaturePyramid> negatives;
+  for (const std::string& path : negative_images) {
+    StatusOr<Image> im = ReadImage(path);
+    if (!im.ok()) {
+      spdlog::warn("train-parts: skipped negative {}", im.status().message());
+      continue;
+    }
+    const double s = std::min(1.0, static_cast<double>(options.max_negative_side) / std::max(im->width, im->height));
+    const Image small = s < 1 ? ResizeImage(*im, std::max(1, static_cast<int>(im->width * s)),
+                                            std::max(1, static_cast<int>(im->height * s)))
+                              : *im;
+    negatives.push_back(BuildPyramidFor(model, small, threads));
+  }
+  rep.negative_images = static_cast<int>(negatives.size());
+  if (negatives.empty()) return InvalidArgument("train-parts: no readable negative image");
+
+  std::vector<double> scores;
+  for (size_t ci = 0; ci < k; ++ci) {
+    ComponentReport cr;
+    PERCEPT_RETURN_IF_ERROR(TrainComponent(groups[ci], negatives, options, threads, ci, &rng, &model, &cr));
+    rep.objects += cr.objects;
+    rep.negatives.insert(rep.negatives.end(), cr.negatives.begin(), cr.negatives.end());
+    rep.training_error.insert(rep.training_error.end(), cr.training_error.begin(), cr.training_error.end());
+    scores.insert(scores.end(), cr.positive_scores.begin(), cr.positive_scores.end());
+  }
+  rep.skipped = static_cast<int>(objects.size()) - rep.objects;
+  rep.positive_threshold = Percentile(scores, 1.0 - options.threshold_recall);
+  rep.positive_median = Percentile(scores, 0.5);
   // False detections on the negative images, best first.
   {
     DetectOptions dop;

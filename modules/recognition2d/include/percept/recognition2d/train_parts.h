@@ -40,6 +40,10 @@ struct PartTrainOptions {
   // Per part its parent part, -1 for the root filter (parents first); empty
   // = a star around the root.
   std::vector<int> parents;
+  // Mixture components: the objects sorted by the aspect of their boxes and
+  // cut into this many equal groups, one component trained on each (as
+  // voc-release starts its mixtures); each needs 10 objects.
+  int components = 1;
   int root_cells = 6;        // the root filter's longer side, cells
   int part_cells = 4;        // each part filter's side, cells at twice the root's resolution
   double svm_c = 0.01;       // the SVM's cost of a margin violation
@@ -60,8 +64,8 @@ struct PartTrainReport {
   int objects = 0;           // used for training
   int skipped = 0;           // unreadable, or no pyramid level fits the box
   int negative_images = 0;
-  std::vector<int> negatives;          // per filter (root first): negative windows in the last round
-  std::vector<double> training_error;  // per filter: share of misclassified training windows
+  std::vector<int> negatives;          // per filter (root first, component by component): negative windows in the last round
+  std::vector<double> training_error;  // per filter, as negatives: share of misclassified training windows
   double positive_median = 0;     // score of the training objects at their annotation
   double positive_threshold = 0;  // ... kept by threshold_recall of them
   double negative_threshold = 0;  // ... exceeded by false_detections_per_image on the negatives
