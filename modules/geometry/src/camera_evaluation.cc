@@ -461,10 +461,6 @@ Status TooFewMatches(const std::vector<NamedPose>& estimated,
   return FailedPrecondition(message);
 }
 
-}  // namespace
-
-namespace {
-
 // A small rotation w of the aligned centres about the inliers' centroid moves
 // centre i by w x q_i (q_i: the ground-truth centre relative to that
 // centroid), so least squares on the residuals has the normal matrix
