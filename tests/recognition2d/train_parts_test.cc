@@ -77,26 +77,33 @@ TEST(FaceObject, BoxSpansThePointsAndPartsAreGroupMeans) {
   EXPECT_DOUBLE_EQ(o.parts[eye].x(), 10 + (36 + 41) / 2.0);
 }
 
-TEST(TrainPartModel, LearnsASyntheticTwoPartObject) {
-  const std::string dir = (fs::path(::testing::TempDir()) / "train_parts_synthetic").string();
+// In the fresh folder `dir`: `count` synthetic plates (the i-th of aspect
+// aspect(i)) as training objects and 6 plate-less negative images.
+void WriteTrainingSet(const std::string& dir, int count, double (*aspect)(int), std::mt19937* rng,
+                      std::vector<AnnotatedObject>* objects, std::vector<std::string>* negatives) {
   fs::remove_all(dir);
   fs::create_directories(dir);
+  for (int i = 0; i < count; ++i) {
+    AnnotatedObject o;
+    const cv::Mat im = testing::SyntheticObjectImage(rng, true, &o.box, &o.parts, aspect(i));
+    o.image_path = dir + "/pos" + std::to_string(i) + ".png";
+    ASSERT_TRUE(cv::imwrite(o.image_path, im));
+    objects->push_back(o);
+  }
+  for (int i = 0; i < 6; ++i) {
+    negatives->push_back(dir + "/neg" + std::to_string(i) + ".png");
+    Box unused;
+    std::vector<Eigen::Vector2d> none;
+    ASSERT_TRUE(cv::imwrite(negatives->back(), testing::SyntheticObjectImage(rng, false, &unused, &none)));
+  }
+}
+
+TEST(TrainPartModel, LearnsASyntheticTwoPartObject) {
+  const std::string dir = (fs::path(::testing::TempDir()) / "train_parts_synthetic").string();
   std::mt19937 rng(3);
   std::vector<AnnotatedObject> objects;
   std::vector<std::string> negatives;
-  for (int i = 0; i < 40; ++i) {
-    AnnotatedObject o;
-    const cv::Mat im = testing::SyntheticObjectImage(&rng, true, &o.box, &o.parts);
-    o.image_path = dir + "/pos" + std::to_string(i) + ".png";
-    ASSERT_TRUE(cv::imwrite(o.image_path, im));
-    objects.push_back(o);
-  }
-  for (int i = 0; i < 6; ++i) {
-    negatives.push_back(dir + "/neg" + std::to_string(i) + ".png");
-    Box unused;
-    std::vector<Eigen::Vector2d> none;
-    ASSERT_TRUE(cv::imwrite(negatives.back(), testing::SyntheticObjectImage(&rng, false, &unused, &none)));
-  }
+  ASSERT_NO_FATAL_FAILURE(WriteTrainingSet(dir, 40, [](int) { return 1.0; }, &rng, &objects, &negatives));
   PartTrainOptions opt;
   opt.root_cells = 5;
   opt.part_cells = 3;
@@ -132,24 +139,11 @@ TEST(TrainPartModel, LearnsASyntheticTwoPartObject) {
 // better than by one component of the median aspect.
 TEST(TrainPartModel, TwoComponentsSplitByAspectFitBothShapes) {
   const std::string dir = (fs::path(::testing::TempDir()) / "train_parts_mixture").string();
-  fs::remove_all(dir);
-  fs::create_directories(dir);
   std::mt19937 rng(11);
   std::vector<AnnotatedObject> objects;
   std::vector<std::string> negatives;
-  for (int i = 0; i < 48; ++i) {
-    AnnotatedObject o;
-    const cv::Mat im = testing::SyntheticObjectImage(&rng, true, &o.box, &o.parts, i % 2 ? 1.8 : 0.5);
-    o.image_path = dir + "/pos" + std::to_string(i) + ".png";
-    ASSERT_TRUE(cv::imwrite(o.image_path, im));
-    objects.push_back(o);
-  }
-  for (int i = 0; i < 6; ++i) {
-    negatives.push_back(dir + "/neg" + std::to_string(i) + ".png");
-    Box unused;
-    std::vector<Eigen::Vector2d> none;
-    ASSERT_TRUE(cv::imwrite(negatives.back(), testing::SyntheticObjectImage(&rng, false, &unused, &none)));
-  }
+  ASSERT_NO_FATAL_FAILURE(
+      WriteTrainingSet(dir, 48, [](int i) { return i % 2 ? 1.8 : 0.5; }, &rng, &objects, &negatives));
   std::vector<std::pair<Box, double>> tests;  // truth, aspect
   for (int i = 0; i < 12; ++i) {
     Box truth;
