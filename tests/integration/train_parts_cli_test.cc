@@ -303,6 +303,11 @@ TEST(TrainPartsCli, BadFoldersAndConfigKeysExitTwo) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find(dir + "/bad.yaml:2:1: unknown key 'root_cell'; did you mean 'root_cells'?"), std::string::npos)
       << r.err;
+  std::ofstream(dir + "/bad.yaml") << "name: plate\ncomponents: 0\n";
+  r = RunPercept({"train-parts", "--images", dir, "--negatives", dir, "--out", dir + "/m.json", "--config",
+                  dir + "/bad.yaml"});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find(dir + "/bad.yaml:2:1: components: expected 1 to 16"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir + "/m.json"));
 }
 
