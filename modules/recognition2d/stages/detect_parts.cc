@@ -116,9 +116,9 @@ json LiftToThreeD(const recognition2d::PartModel& model, const std::vector<LiftV
       const Box& a = det(m).box;
       for (size_t d = 0; d < views[m.view].detections->size(); ++d) {
         const Box& b = (*views[m.view].detections)[d].box;
-        const double iw = std::min(a.x2, b.x2) - std::max(a.x1, b.x1), ih = std::min(a.y2, b.y2) - std::max(a.y1, b.y1);
-        const double smaller = std::min(a.area(), b.area());
-        if (d == m.det || (iw > 0 && ih > 0 && iw * ih > 0.5 * smaller)) taken[m.view][d] = 1;
+        // Over the smaller of the two boxes.
+        const double overlap = std::max(recognition2d::OverlapOverFirst(a, b), recognition2d::OverlapOverFirst(b, a));
+        if (d == m.det || overlap > 0.5) taken[m.view][d] = 1;
       }
     }
     const recognition2d::Component& comp = model.components[static_cast<size_t>(seed_det.component)];
