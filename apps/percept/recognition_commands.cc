@@ -237,7 +237,8 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
 Status ReadPartTrainOptions(const std::string& path, recognition2d::PartTrainOptions* o) {
   const std::vector<std::string> keys = {"name", "components", "root_cells", "part_cells", "svm_c", "mining_rounds",
                                          "random_negatives", "hard_negatives", "max_negative_side",
-                                         "min_threshold", "false_detections_per_image"};
+                                         "min_threshold", "false_detections_per_image", "latent_parts",
+                                         "latent_rounds", "latent_search"};
   return ReadOptionsFile(path, keys, [&](const std::string& key, const YAML::Node& v, const std::string& at) {
     auto int_in = [&](int lo, int hi, int* out) {
       *out = v.as<int>();
@@ -256,6 +257,9 @@ Status ReadPartTrainOptions(const std::string& path, recognition2d::PartTrainOpt
     if (key == "random_negatives") return int_in(1, 10000, &o->random_negatives);
     if (key == "hard_negatives") return int_in(0, 10000, &o->hard_negatives);
     if (key == "max_negative_side") return int_in(64, 8192, &o->max_negative_side);
+    if (key == "latent_parts") return int_in(0, 32, &o->latent_parts);
+    if (key == "latent_rounds") return int_in(1, 10, &o->latent_rounds);
+    if (key == "latent_search") return int_in(1, 16, &o->latent_search);
     const double x = v.as<double>();
     if (key == "svm_c") {
       if (!(x > 0)) return InvalidArgument(at + "svm_c: expected a positive cost");
@@ -378,7 +382,7 @@ int RunTrainParts(const TrainPartsArgs& args) {
         ++skipped;
         continue;
       }
-      StatusOr<recognition2d::AnnotatedObject> o = recognition2d::ReadPartAnnotation(ann, im, &options.part_names);
+      StatusOr<recognition2d::AnnotatedObject> o = recognition2d::ReadPartAnnotation(ann, im, &options.part_names, options.latent_parts > 0);
       if (!o.ok()) {
         spdlog::warn("train-parts: skipped: {}", o.status().message());
         ++skipped;

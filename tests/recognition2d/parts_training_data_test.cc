@@ -36,37 +36,31 @@ std::vector<std::string> Files(const std::string& dir, const std::vector<std::st
   return out;
 }
 
-TEST(PartTraining, FaceStarModelFindsAfwFaces) {
-  const std::string train_dir = kData + "/2d/faces-helen-train-crops";
-  const std::string afw = kData + "/2d/faces-afw";
-  if (!fs::exists(train_dir) || !fs::exists(afw) || !fs::exists(kData + "/sfm"))
-    GTEST_SKIP() << "shared datasets 2d/faces-helen-train-crops, 2d/faces-afw or sfm/ are absent";
+// The 870 HELEN faces (boxes and group parts) and the negative images.
+void LoadTraining(std::vector<AnnotatedObject>* objects, std::vector<std::string>* negatives) {
   const LandmarkGroups groups = FaceLandmarkGroups();
-  std::vector<AnnotatedObject> objects;
-  for (const std::string& pts : Files(train_dir, {".pts"})) {
+  for (const std::string& pts : Files(kData + "/2d/faces-helen-train-crops", {".pts"})) {
     StatusOr<Shape> s = ReadPts(pts, 68);
     ASSERT_TRUE(s.ok()) << s.status().message();
-    objects.push_back(FaceObject(fs::path(pts).replace_extension(".jpg").string(), *s, groups));
+    objects->push_back(FaceObject(fs::path(pts).replace_extension(".jpg").string(), *s, groups));
   }
-  ASSERT_EQ(objects.size(), 870u);
-  std::vector<std::string> negatives;
+  ASSERT_EQ(objects->size(), 870u);
   for (const char* d : {"/sfm/herz-jesus-p8", "/sfm/sceaux-castle", "/sfm/middlebury-templesparsering", "/calib/opencv-chessboard"})
-    for (const std::string& f : Files(kData + d, {".jpg", ".png"})) negatives.push_back(f);
-  ASSERT_GE(negatives.size(), 30u);
-  PartTrainOptions opt;
-  opt.name = "face";
-  opt.part_names = groups.names;
-  opt.threads = 2;
-  PartTrainReport report;
-  StatusOr<PartModel> model = TrainPartModel(objects, negatives, opt, &report);
-  ASSERT_TRUE(model.ok()) << model.status().message();
-  std::printf("trained on %d faces (%d skipped), %d negative images; threshold %.3f (positives: median %.2f, "
-              "95%% above %.2f; negatives %.2f)\n",
-              report.objects, report.skipped, report.negative_images, model->threshold, report.positive_median,
-              report.positive_threshold, report.negative_threshold);
-  EXPECT_GE(report.objects, 800);
+    for (const std::string& f : Files(kData + d, {".jpg", ".png"})) negatives->push_back(f);
+  ASSERT_GE(negatives->size(), 30u);
+}
 
-  // AFW photos: every PHOTO_N.pts is a face of PHOTO.jpg.
+struct AfwResult {
+  int faces = 0;
+  double ap = 0;        // voc-release's suppression
+  double ap_union = 0;  // NMS by IoU 0.3
+  int found_at_threshold = 0;
+};
+
+// Faces of the full AFW photos: every PHOTO_N.pts is a face of PHOTO.jpg.
+void EvaluateOnAfw(const PartModel& model, AfwResult* out) {
+  const std::string afw = kData + "/2d/faces-afw";
+  const LandmarkGroups groups = FaceLandmarkGroups();
   std::map<std::string, std::vector<Box>> truth_by_photo;
   for (const std::string& pts : Files(afw, {".pts"})) {
     const std::string stem = fs::path(pts).stem().string();
@@ -76,56 +70,39 @@ TEST(PartTraining, FaceStarModelFindsAfwFaces) {
     truth_by_photo[photo].push_back(FaceObject("", *s, groups).box);
   }
   std::vector<std::vector<Box>> truth;
-  std::vector<ScoredBox> detections;
+  for (const auto& [photo, boxes] : truth_by_photo) {
+    truth.push_back(boxes);
+    out->faces += static_cast<int>(boxes.size());
+  }
   DetectOptions dop;
   dop.use_model_threshold = false;
-  dop.threshold = model->threshold - 3.0;
+  dop.threshold = model.threshold - 3.0;
   dop.threads = 2;
-  int faces = 0;
+  // The same with NMS by intersection over union (0.3), which also drops the
+  // larger boxes around a found face that voc-release's overlap keeps.
+  DetectOptions by_union = dop;
+  by_union.nms_over_union = true;
+  by_union.nms_overlap = 0.3;
+  std::vector<ScoredBox> detections, detections_union;
+  int index = 0;
   for (const auto& [photo, boxes] : truth_by_photo) {
     StatusOr<Image> im = ReadImage(afw + "/" + photo + ".jpg");
     ASSERT_TRUE(im.ok()) << im.status().message();
-    const int index = static_cast<int>(truth.size());
-    truth.push_back(boxes);
-    faces += static_cast<int>(boxes.size());
-    for (const Detection& d : DetectParts(*model, *im, dop)) detections.push_back({index, d.box, d.score});
-  }
-  // The same with NMS by intersection over union (0.3), which also drops the
-  // larger boxes around a found face that voc-release's overlap keeps.
-  {
-    DetectOptions iou = dop;
-    iou.nms_over_union = true;
-    iou.nms_overlap = 0.3;
-    std::vector<ScoredBox> d2;
-    size_t index = 0;
-    for (const auto& [photo, boxes] : truth_by_photo) {
-      StatusOr<Image> im = ReadImage(afw + "/" + photo + ".jpg");
-      ASSERT_TRUE(im.ok());
-      for (const Detection& d : DetectParts(*model, *im, iou)) d2.push_back({static_cast<int>(index), d.box, d.score});
-      ++index;
-    }
-    std::vector<ScoredBox> kept2;
-    for (const ScoredBox& d : d2)
-      if (d.score >= model->threshold) kept2.push_back(d);
-    int right2 = 0;
-    AveragePrecision(kept2, truth, 0.5, &right2);
-    const double ap_iou = AveragePrecision(d2, truth, 0.5);
-    std::printf("AFW with NMS by IoU 0.3: AP@0.5 %.3f; at the threshold %zu detections, %d right\n", ap_iou,
-                kept2.size(), right2);
-    EXPECT_GT(ap_iou, 0.88);  // measured 0.938
+    for (const Detection& d : DetectParts(model, *im, dop)) detections.push_back({index, d.box, d.score});
+    for (const Detection& d : DetectParts(model, *im, by_union)) detections_union.push_back({index, d.box, d.score});
+    ++index;
   }
   int tp = 0;
-  const double ap = AveragePrecision(detections, truth, 0.5, &tp);
-  int above = 0;
+  out->ap = AveragePrecision(detections, truth, 0.5, &tp);
+  out->ap_union = AveragePrecision(detections_union, truth, 0.5);
   std::vector<ScoredBox> kept;
   for (const ScoredBox& d : detections)
-    if (d.score >= model->threshold) kept.push_back(d);
-  above = static_cast<int>(kept.size());
-  int tp_kept = 0;
-  AveragePrecision(kept, truth, 0.5, &tp_kept);
-  std::printf("AFW: %zu photos, %d annotated faces; AP@0.5 %.3f; %d of them found among %zu detections "
-              "(%d above the model's threshold, %d of them right)\n",
-              truth.size(), faces, ap, tp, detections.size(), above, tp_kept);
+    if (d.score >= model.threshold) kept.push_back(d);
+  AveragePrecision(kept, truth, 0.5, &out->found_at_threshold);
+  std::printf("AFW: %zu photos, %d annotated faces; AP@0.5 %.3f (NMS by IoU 0.3: %.3f); %d of them found among "
+              "%zu detections (%zu above the model's threshold, %d of them right)\n",
+              truth.size(), out->faces, out->ap, out->ap_union, tp, detections.size(), kept.size(),
+              out->found_at_threshold);
   for (double t : {-10.0, 0.0, 10.0, 20.0, 30.0}) {
     std::vector<ScoredBox> above_t;
     for (const ScoredBox& d : detections)
@@ -133,12 +110,82 @@ TEST(PartTraining, FaceStarModelFindsAfwFaces) {
     int right = 0;
     AveragePrecision(above_t, truth, 0.5, &right);
     std::printf("  score >= %.0f: %zu detections, precision %.3f, recall %.3f\n", t, above_t.size(),
-                above_t.empty() ? 1.0 : double(right) / above_t.size(), double(right) / faces);
+                above_t.empty() ? 1.0 : double(right) / above_t.size(), double(right) / out->faces);
   }
-  // Measured 2026-12-23: AP 0.871, recall 0.966 at the model's threshold
-  // (precision 0.540 there, unannotated faces counted as false).
-  EXPECT_GT(ap, 0.80);
-  EXPECT_GE(tp_kept, static_cast<int>(0.9 * faces));
+}
+
+bool HaveData() {
+  return fs::exists(kData + "/2d/faces-helen-train-crops") && fs::exists(kData + "/2d/faces-afw") &&
+         fs::exists(kData + "/sfm");
+}
+constexpr const char* kNoData = "shared datasets 2d/faces-helen-train-crops, 2d/faces-afw or sfm/ are absent";
+
+TEST(PartTraining, FaceStarModelFindsAfwFaces) {
+  if (!HaveData()) GTEST_SKIP() << kNoData;
+  std::vector<AnnotatedObject> objects;
+  std::vector<std::string> negatives;
+  ASSERT_NO_FATAL_FAILURE(LoadTraining(&objects, &negatives));
+  PartTrainOptions opt;
+  opt.name = "face";
+  opt.part_names = FaceLandmarkGroups().names;
+  opt.threads = 2;
+  PartTrainReport report;
+  StatusOr<PartModel> model = TrainPartModel(objects, negatives, opt, &report);
+  ASSERT_TRUE(model.ok()) << model.status().message();
+  std::printf("trained on %d faces (%d skipped), %d negative images; threshold %.3f (positives: median %.2f, "
+              "95%% above %.2f; negatives %.2f)\n",
+              report.objects, report.skipped, report.negative_images, model->threshold, report.positive_median,
+              report.positive_threshold, report.negative_threshold);
+  EXPECT_GE(report.objects, 800);
+  AfwResult r;
+  ASSERT_NO_FATAL_FAILURE(EvaluateOnAfw(*model, &r));
+  // Measured 2026-12-23: AP 0.871 (0.938 with NMS by IoU), recall 0.966 at
+  // the model's threshold (precision 0.540 there, unannotated faces counted
+  // as false).
+  EXPECT_GT(r.ap, 0.80);
+  EXPECT_GT(r.ap_union, 0.88);
+  EXPECT_GE(r.found_at_threshold, static_cast<int>(0.9 * r.faces));
+}
+
+// The stretch goal of training from boxes alone: the same faces without
+// their landmark groups, 8 latent parts (voc-release's count) placed by the
+// model itself, against the root filter alone trained on the same boxes.
+TEST(PartTraining, FaceModelFromBoxesAloneFindsAfwFaces) {
+  if (!HaveData()) GTEST_SKIP() << kNoData;
+  std::vector<AnnotatedObject> objects;
+  std::vector<std::string> negatives;
+  ASSERT_NO_FATAL_FAILURE(LoadTraining(&objects, &negatives));
+  for (AnnotatedObject& o : objects) o.parts.clear();
+  PartTrainOptions opt;
+  opt.name = "face";
+  opt.latent_parts = 8;
+  opt.threads = 2;
+  PartTrainReport report;
+  StatusOr<PartModel> model = TrainPartModel(objects, negatives, opt, &report);
+  ASSERT_TRUE(model.ok()) << model.status().message();
+  ASSERT_EQ(model->components[0].parts.size(), 8u);
+  std::printf("latent parts: trained on %d faces (%d skipped); threshold %.3f\n", report.objects, report.skipped,
+              model->threshold);
+  EXPECT_GE(report.objects, 800);
+  AfwResult r;
+  ASSERT_NO_FATAL_FAILURE(EvaluateOnAfw(*model, &r));
+  // The root filter alone, trained on the same boxes.
+  opt.latent_parts = 0;
+  StatusOr<PartModel> root = TrainPartModel(objects, negatives, opt, nullptr);
+  ASSERT_TRUE(root.ok()) << root.status().message();
+  ASSERT_TRUE(root->components[0].parts.empty());
+  AfwResult rr;
+  ASSERT_NO_FATAL_FAILURE(EvaluateOnAfw(*root, &rr));
+  std::printf("AP@0.5 with latent parts %.3f (NMS by IoU %.3f), root alone %.3f (%.3f)\n", r.ap, r.ap_union, rr.ap,
+              rr.ap_union);
+  // Measured 2026-12-24: latent parts AP 0.833, 0.909 with NMS by IoU, 183 of
+  // the 203 faces found at the threshold (among 308 detections); the root
+  // alone 0.833 and 0.806 (191 among 1066). With the landmark groups as
+  // annotated parts: 0.871 and 0.938 (the test above).
+  EXPECT_GT(r.ap, 0.75);
+  EXPECT_GT(r.ap_union, 0.85);
+  EXPECT_GT(r.ap_union, rr.ap_union + 0.05);
+  EXPECT_GE(r.found_at_threshold, static_cast<int>(0.85 * r.faces));
 }
 
 }  // namespace

@@ -16,11 +16,16 @@ namespace percept::recognition2d::testing {
 
 // A 160 x 160 image; with `object`, the plate at a random place and size
 // (56 to 72 px wide, `aspect` times that high; at most 1.9) in `box`, and its
-// blobs' centres, at a third and two thirds of its width, in `parts`.
+// blobs' centres, at a third and two thirds of its width, in `parts`, each
+// moved at random by up to part_jitter / 2 px in x and in y. Without
+// `plate`, the blobs are drawn alone (the box is where the plate would be).
 inline cv::Mat SyntheticObjectImage(std::mt19937* rng, bool object, Box* box, std::vector<Eigen::Vector2d>* parts,
-                                    double aspect = 1.0) {
+                                    double aspect = 1.0, double part_jitter = 2.0, bool plate = true) {
   cv::Mat im(160, 160, CV_8UC3);
-  cv::randu(im, cv::Scalar::all(40), cv::Scalar::all(170));
+  // The texture from `rng` too, not OpenCV's global generator: an image
+  // does not depend on the tests run before it in the same process.
+  cv::RNG texture((*rng)());
+  texture.fill(im, cv::RNG::UNIFORM, cv::Scalar::all(40), cv::Scalar::all(170));
   cv::GaussianBlur(im, im, cv::Size(0, 0), 1.5);
   std::uniform_real_distribution<double> u(0, 1);
   for (int k = 0; k < 4; ++k)  // clutter: lines
@@ -30,10 +35,10 @@ inline cv::Mat SyntheticObjectImage(std::mt19937* rng, bool object, Box* box, st
   const double side = 56 + 16 * u(*rng), high = std::min(aspect, 1.9) * side;
   const double x = 10 + (150 - side - 10) * u(*rng), y = 10 + std::max(0.0, 150 - high - 10) * u(*rng);
   *box = {x, y, x + side, y + high};
-  cv::rectangle(im, cv::Point2d(x, y), cv::Point2d(x + side, y + high), cv::Scalar::all(230), cv::FILLED);
+  if (plate) cv::rectangle(im, cv::Point2d(x, y), cv::Point2d(x + side, y + high), cv::Scalar::all(230), cv::FILLED);
   parts->clear();
   for (double f : {1.0 / 3.0, 2.0 / 3.0}) {
-    const Eigen::Vector2d c(x + f * side + 2 * (u(*rng) - 0.5), y + 0.45 * high + 2 * (u(*rng) - 0.5));
+    const Eigen::Vector2d c(x + f * side + part_jitter * (u(*rng) - 0.5), y + 0.45 * high + part_jitter * (u(*rng) - 0.5));
     cv::circle(im, cv::Point2d(c.x(), c.y()), side / 9, cv::Scalar::all(20), cv::FILLED, cv::LINE_AA);
     parts->push_back(c);
   }

@@ -80,12 +80,13 @@ TEST(FaceObject, BoxSpansThePointsAndPartsAreGroupMeans) {
 // In the fresh folder `dir`: `count` synthetic plates (the i-th of aspect
 // aspect(i)) as training objects and 6 plate-less negative images.
 void WriteTrainingSet(const std::string& dir, int count, double (*aspect)(int), std::mt19937* rng,
-                      std::vector<AnnotatedObject>* objects, std::vector<std::string>* negatives) {
+                      std::vector<AnnotatedObject>* objects, std::vector<std::string>* negatives,
+                      double part_jitter = 2.0, bool plate = true) {
   fs::remove_all(dir);
   fs::create_directories(dir);
   for (int i = 0; i < count; ++i) {
     AnnotatedObject o;
-    const cv::Mat im = testing::SyntheticObjectImage(rng, true, &o.box, &o.parts, aspect(i));
+    const cv::Mat im = testing::SyntheticObjectImage(rng, true, &o.box, &o.parts, aspect(i), part_jitter, plate);
     o.image_path = dir + "/pos" + std::to_string(i) + ".png";
     ASSERT_TRUE(cv::imwrite(o.image_path, im));
     objects->push_back(o);
@@ -200,6 +201,72 @@ TEST(TrainPartModel, TwoComponentsSplitByAspectFitBothShapes) {
   EXPECT_GT(mixture_iou, single_iou + 0.1);
   // Too few objects per component is refused.
   opt.components = 5;
+  EXPECT_EQ(TrainPartModel(objects, negatives, opt, nullptr).status().code(), StatusCode::kInvalidArgument);
+}
+
+// Training from boxes alone: two dark blobs without their plate (the box is
+// where the plate would be), each wandering up to 6 px from its rest place in
+// x and y. The two latent parts, put where the root filter has most weight,
+// must settle on the blobs and follow them in new images better than the
+// blobs' rest places relative to the box could. (With the plate drawn, the
+// parts settle on its corners, the strongest structure, which do not
+// wander.)
+TEST(TrainPartModel, LatentPartsFromBoxesAloneFollowWanderingBlobs) {
+  const std::string dir = (fs::path(::testing::TempDir()) / "train_parts_latent").string();
+  std::mt19937 rng(5);
+  constexpr double kJitter = 12.0;
+  std::vector<AnnotatedObject> objects;
+  std::vector<std::string> negatives;
+  ASSERT_NO_FATAL_FAILURE(WriteTrainingSet(dir, 40, [](int) { return 1.0; }, &rng, &objects, &negatives, kJitter, false));
+  for (AnnotatedObject& o : objects) o.parts.clear();  // boxes only
+  PartTrainOptions opt;
+  opt.root_cells = 6;
+  opt.part_cells = 3;
+  opt.latent_parts = 2;
+  opt.threads = 2;
+  PartTrainReport report;
+  StatusOr<PartModel> model = TrainPartModel(objects, negatives, opt, &report);
+  ASSERT_TRUE(model.ok()) << model.status().message();
+  EXPECT_GE(report.objects, 30);
+  int boxed = 0;
+  std::vector<double> part_error, rest_error;
+  for (int i = 0; i < 12; ++i) {
+    Box truth;
+    std::vector<Eigen::Vector2d> blobs;
+    const std::string path = dir + "/test" + std::to_string(i) + ".png";
+    ASSERT_TRUE(cv::imwrite(path, testing::SyntheticObjectImage(&rng, true, &truth, &blobs, 1.0, kJitter, false)));
+    StatusOr<Image> im = ReadImage(path);
+    ASSERT_TRUE(im.ok());
+    DetectOptions dop;
+    dop.use_model_threshold = false;
+    dop.threshold = -1e9;
+    const std::vector<Detection> d = DetectParts(*model, *im, dop);
+    ASSERT_FALSE(d.empty());
+    if (IoU(d[0].box, truth) < 0.5) continue;
+    ++boxed;
+    std::vector<Eigen::Vector2d> found;
+    for (const PartPlacement& p : d[0].parts)
+      found.emplace_back(0.5 * (p.box.x1 + p.box.x2), 0.5 * (p.box.y1 + p.box.y2));
+    for (int b = 0; b < 2; ++b) {
+      double nearest = 1e9;
+      for (const Eigen::Vector2d& f : found) nearest = std::min(nearest, (f - blobs[static_cast<size_t>(b)]).norm());
+      part_error.push_back(nearest);
+      const Eigen::Vector2d rest(truth.x1 + (b + 1) / 3.0 * truth.width(), truth.y1 + 0.45 * truth.height());
+      rest_error.push_back((rest - blobs[static_cast<size_t>(b)]).norm());
+    }
+  }
+  std::sort(part_error.begin(), part_error.end());
+  std::sort(rest_error.begin(), rest_error.end());
+  ASSERT_FALSE(part_error.empty());
+  const double part_median = part_error[part_error.size() / 2], rest_median = rest_error[rest_error.size() / 2];
+  std::printf("latent parts: %d of 12 plates boxed; blob to part median %.2f px, to its rest place %.2f px\n", boxed,
+              part_median, rest_median);
+  // Measured: 12 of 12; 2.48 px against 4.61 (seeds 1-4, 6 and 7 instead of
+  // 5: 11-12 boxed, ratios 0.28-0.66).
+  EXPECT_GE(boxed, 10);
+  EXPECT_LT(part_median, 0.75 * rest_median);
+  // Latent parts form a star.
+  opt.parents = {-1, 0};
   EXPECT_EQ(TrainPartModel(objects, negatives, opt, nullptr).status().code(), StatusCode::kInvalidArgument);
 }
 

@@ -3,7 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <numeric>
+#include <optional>
 #include <random>
 #include <sstream>
 
@@ -33,6 +35,42 @@ bool Window(const FeatureMap& m, int x, int y, int w, int h, Features* out) {
 // The padded cell whose image position (FeaturePyramid::ToImageX) is nearest `pixel`.
 int CellAt(const FeaturePyramid& p, size_t level, double pixel, bool y) {
   return static_cast<int>(std::lround(pixel / p.levels[level].cell_pixels - 1.0 + (y ? p.pad_y : p.pad_x)));
+}
+
+// Where a root filter `rw` cells wide sits on an object's box: the root
+// level (one with an octave of part levels below) whose cells make the
+// filter's width nearest the box's, within 20%, and the cell nearest the
+// box's top-left corner there.
+struct RootPlace {
+  size_t level = 0;
+  int x = 0, y = 0;
+};
+std::optional<RootPlace> PlaceRoot(const FeaturePyramid& p, int interval, int rw, const Box& box) {
+  RootPlace r;
+  double best_err = 1e9;
+  for (size_t l = static_cast<size_t>(interval); l < p.levels.size(); ++l) {
+    const double e = std::abs(std::log(p.levels[l].cell_pixels * rw / box.width()));
+    if (e < best_err) {
+      best_err = e;
+      r.level = l;
+    }
+  }
+  if (best_err > 0.2) return std::nullopt;
+  r.x = CellAt(p, r.level, box.x1, false);
+  r.y = CellAt(p, r.level, box.y1, true);
+  return r;
+}
+
+// The top-left cell (padded, at part level `level`) of a part window
+// `2 half` cells wide centred nearest `centre` (image pixels), and back.
+Eigen::Vector2i PartCell(const FeaturePyramid& p, size_t level, const Eigen::Vector2d& centre, double half) {
+  const double cp = p.levels[level].cell_pixels;
+  return {static_cast<int>(std::lround(centre.x() / cp - 1.0 + p.pad_x - half)),
+          static_cast<int>(std::lround(centre.y() / cp - 1.0 + p.pad_y - half))};
+}
+Eigen::Vector2d PartCentre(const FeaturePyramid& p, size_t level, const Eigen::Vector2i& cell, double half) {
+  const double cp = p.levels[level].cell_pixels;
+  return {(cell.x() + half + 1.0 - p.pad_x) * cp, (cell.y() + half + 1.0 - p.pad_y) * cp};
 }
 
 constexpr double kBiasFeature = 10.0;  // the SVM's bias as a feature: less regularised
@@ -197,7 +235,7 @@ AnnotatedObject FaceObject(const std::string& image_path, const Eigen::Matrix<do
 }
 
 StatusOr<AnnotatedObject> ReadPartAnnotation(const std::string& path, const std::string& image_path,
-                                             std::vector<std::string>* names) {
+                                             std::vector<std::string>* names, bool box_only) {
   std::ifstream in(path);
   if (!in) return NotFound(path + ": cannot open the part annotation");
   AnnotatedObject o;
@@ -237,7 +275,10 @@ StatusOr<AnnotatedObject> ReadPartAnnotation(const std::string& path, const std:
     o.parts.emplace_back(x, y);
   }
   if (!has_box) return ParseError(path + ": no \"box X1 Y1 X2 Y2\" line");
-  if (found.empty()) return ParseError(path + ": no part lines after the box");
+  if (found.empty()) {
+    if (box_only) return o;
+    return ParseError(path + ": no part lines after the box");
+  }
   if (!names->empty() && found.size() != names->size())
     return ParseError(path + ": " + std::to_string(found.size()) + " parts, the first annotation has " +
                       std::to_string(names->size()));
@@ -326,12 +367,14 @@ struct ComponentReport {
 // Trains component `ci` of `model` (its skeleton in place) on its objects:
 // positives at the pyramid level fitting each box, random and hard negatives
 // from the negative pyramids, one linear SVM per filter calibrated to a
-// log-likelihood ratio, and the springs by maximum likelihood.
+// log-likelihood ratio, and the springs by maximum likelihood. With
+// `root_only` the parts are left as they are and the objects' part centres
+// are not read: the root filter and the component's bias alone are trained.
 Status TrainComponent(const std::vector<const AnnotatedObject*>& objects,
                       const std::vector<FeaturePyramid>& negatives, const PartTrainOptions& options, int threads,
-                      size_t ci, std::mt19937* rng, PartModel* model, ComponentReport* rep) {
+                      size_t ci, bool root_only, std::mt19937* rng, PartModel* model, ComponentReport* rep) {
   const int interval = model->interval;
-  const size_t nparts = model->components[ci].parts.size();
+  const size_t nparts = root_only ? 0 : model->components[ci].parts.size();
   const int rw = model->components[ci].root.width, rh = model->components[ci].root.height;
   const std::string what = model->components.size() > 1 ? "component " + std::to_string(ci) + ": " : "";
 
@@ -357,17 +400,10 @@ Status TrainComponent(const std::vector<const AnnotatedObject*>& objects,
       return Status::Ok();
     }
     const FeaturePyramid p = BuildPyramidFor(*model, *im, 1);
-    size_t best = 0;
-    double best_err = 1e9;
-    for (size_t l = static_cast<size_t>(interval); l < p.levels.size(); ++l) {
-      const double e = std::abs(std::log(p.levels[l].cell_pixels * rw / o.box.width()));
-      if (e < best_err) {
-        best_err = e;
-        best = l;
-      }
-    }
-    if (best_err > 0.2) return Status::Ok();  // no level within 20% of the box's scale
-    const int rx = CellAt(p, best, o.box.x1, false), ry = CellAt(p, best, o.box.y1, true);
+    const std::optional<RootPlace> place = PlaceRoot(p, interval, rw, o.box);
+    if (!place) return Status::Ok();
+    const size_t best = place->level;
+    const int rx = place->x, ry = place->y;
     Features root;
     if (!Window(p.levels[best].features, rx, ry, rw, rh, &root)) return Status::Ok();
     const size_t pl = best - static_cast<size_t>(interval);
@@ -381,8 +417,7 @@ Status TrainComponent(const std::vector<const AnnotatedObject*>& objects,
     std::uniform_int_distribution<int> shift(-options.part_cells, options.part_cells);
     for (size_t i = 0; i < nparts; ++i) {
       const Part& part = model->components[ci].parts[i];
-      cells[i] = {static_cast<int>(std::lround(o.parts[i].x() / p.levels[pl].cell_pixels - 1.0 + p.pad_x - half)),
-                  static_cast<int>(std::lround(o.parts[i].y() / p.levels[pl].cell_pixels - 1.0 + p.pad_y - half))};
+      cells[i] = PartCell(p, pl, o.parts[i], half);
       if (!Window(p.levels[pl].features, cells[i].x(), cells[i].y(), options.part_cells, options.part_cells, &q.parts[i]))
         return Status::Ok();
       Part rest = part;
@@ -508,6 +543,147 @@ Status TrainComponent(const std::vector<const AnnotatedObject*>& objects,
   return Status::Ok();
 }
 
+// voc-release's part initialisation: the root filter read at twice its
+// resolution (bilinearly), and `count` part windows (part_cells square) put
+// greedily where its positive weights have the most energy, each window's
+// energy cleared once taken. Each part gets its window's weights as its
+// filter, the window as its anchor, and voc-release's first springs (0.1 per
+// squared cell, here in the calibrated filters' log-likelihood units).
+Status InitialParts(Component* c, int count, const PartTrainOptions& options, int interval) {
+  const FeatureMap& root = c->root;
+  const int w2 = 2 * root.width, h2 = 2 * root.height, pc = options.part_cells;
+  if (pc > w2 || pc > h2)
+    return InvalidArgument("train-parts: part_cells " + std::to_string(pc) + " exceeds the root filter (" +
+                           std::to_string(root.width) + "x" + std::to_string(root.height) +
+                           " cells) at twice its resolution");
+  FeatureMap up(w2, h2);
+  Eigen::ArrayXXd energy(h2, w2);
+  for (int y = 0; y < h2; ++y) {
+    const double sy = std::clamp((y + 0.5) / 2.0 - 0.5, 0.0, root.height - 1.0);
+    const int y0 = static_cast<int>(sy), y1 = std::min(y0 + 1, root.height - 1);
+    const double fy = sy - y0;
+    for (int x = 0; x < w2; ++x) {
+      const double sx = std::clamp((x + 0.5) / 2.0 - 0.5, 0.0, root.width - 1.0);
+      const int x0 = static_cast<int>(sx), x1 = std::min(x0 + 1, root.width - 1);
+      const double fx = sx - x0;
+      float* out = up.cell(x, y);
+      double e = 0;
+      for (int d = 0; d < kHogDims; ++d) {
+        const double v = (1 - fy) * ((1 - fx) * root.cell(x0, y0)[d] + fx * root.cell(x1, y0)[d]) +
+                         fy * ((1 - fx) * root.cell(x0, y1)[d] + fx * root.cell(x1, y1)[d]);
+        out[d] = static_cast<float>(v);
+        e += v > 0 ? v * v : 0.0;
+      }
+      energy(y, x) = e;
+    }
+  }
+  c->parts.clear();
+  for (int k = 0; k < count; ++k) {
+    Eigen::Vector2i best(0, 0);
+    double best_e = -1;
+    for (int y = 0; y + pc <= h2; ++y)
+      for (int x = 0; x + pc <= w2; ++x) {
+        const double e = energy.block(y, x, pc, pc).sum();
+        if (e > best_e) {
+          best_e = e;
+          best = {x, y};
+        }
+      }
+    Part part;
+    part.name = static_cast<size_t>(count) == options.part_names.size() ? options.part_names[static_cast<size_t>(k)]
+                                                                       : "part" + std::to_string(k);
+    part.parent = -1;
+    part.level_offset = interval;
+    part.anchor = best;
+    part.deformation = {0.1, 0.0, 0.1, 0.0};
+    part.filter = FeatureMap(pc, pc);
+    for (int y = 0; y < pc; ++y)
+      std::copy(up.cell(best.x(), best.y() + y), up.cell(best.x(), best.y() + y) + static_cast<size_t>(pc) * kHogDims,
+                part.filter.cell(0, y));
+    energy.block(best.y(), best.x(), pc, pc) = 0.0;
+    c->parts.push_back(std::move(part));
+  }
+  return Status::Ok();
+}
+
+// The latent step: each object's part centres (image pixels, written into
+// its `parts`) where component `c` scores them best with its root held at
+// the object's box: the part filter's response minus its spring cost, over
+// `search` cells either side of the anchor. Objects that no pyramid level
+// fits are left as they are (TrainComponent skips them). Returns the median
+// distance the parts moved from their anchors, in part cells.
+StatusOr<double> PlaceLatentParts(const PartModel& model, const Component& c, int search, int threads,
+                                  std::vector<AnnotatedObject>* objects) {
+  const int interval = model.interval;
+  std::vector<std::vector<double>> moved(objects->size());
+  PERCEPT_RETURN_IF_ERROR(ParallelFor(objects->size(), threads, [&](size_t oi, int) {
+    AnnotatedObject& o = (*objects)[oi];
+    StatusOr<Image> im = ReadImage(o.image_path);
+    if (!im.ok()) return Status::Ok();  // TrainComponent warns
+    const FeaturePyramid p = BuildPyramidFor(model, *im, 1);
+    const std::optional<RootPlace> root = PlaceRoot(p, interval, c.root.width, o.box);
+    if (!root) return Status::Ok();
+    const size_t pl = root->level - static_cast<size_t>(interval);
+    const FeatureMap& m = p.levels[pl].features;
+    std::vector<Eigen::Vector2d> centres;
+    Features win;
+    for (const Part& part : c.parts) {
+      const int w = part.filter.width, h = part.filter.height;
+      const Eigen::Vector2i a = PartAnchor(part, root->x, root->y, p.pad_x, p.pad_y);
+      Eigen::Vector2i best = a;
+      double best_score = -std::numeric_limits<double>::infinity();
+      for (int dy = -search; dy <= search; ++dy)
+        for (int dx = -search; dx <= search; ++dx) {
+          if (!Window(m, a.x() + dx, a.y() + dy, w, h, &win)) continue;
+          double s = 0;
+          for (size_t k = 0; k < win.size(); ++k) s += double(part.filter.data[k]) * win[k];
+          s -= part.DeformationCost(-dx, -dy);  // t = anchored position - part position
+          if (s > best_score) {
+            best_score = s;
+            best = {a.x() + dx, a.y() + dy};
+          }
+        }
+      moved[oi].push_back((best - a).cast<double>().norm());
+      centres.push_back(PartCentre(p, pl, best, 0.5 * w));
+    }
+    o.parts = std::move(centres);
+    return Status::Ok();
+  }));
+  std::vector<double> all;
+  for (const auto& v : moved) all.insert(all.end(), v.begin(), v.end());
+  return all.empty() ? 0.0 : Percentile(all, 0.5);
+}
+
+// Component `ci` from its objects' boxes alone (PartTrainOptions::latent_parts).
+Status TrainLatentComponent(const std::vector<const AnnotatedObject*>& objects,
+                            const std::vector<FeaturePyramid>& negatives, const PartTrainOptions& options,
+                            int threads, size_t ci, std::mt19937* rng, PartModel* model, ComponentReport* rep) {
+  const std::string what = model->components.size() > 1 ? "component " + std::to_string(ci) + ": " : "";
+  {
+    ComponentReport root_rep;
+    PERCEPT_RETURN_IF_ERROR(TrainComponent(objects, negatives, options, threads, ci, true, rng, model, &root_rep));
+  }
+  PERCEPT_RETURN_IF_ERROR(InitialParts(&model->components[ci], options.latent_parts, options, model->interval));
+  std::vector<AnnotatedObject> placed;
+  for (const AnnotatedObject* o : objects) placed.push_back({o->image_path, o->box, {}});
+  std::vector<const AnnotatedObject*> view;
+  for (const AnnotatedObject& o : placed) view.push_back(&o);
+  for (int round = 0; round < std::max(1, options.latent_rounds); ++round) {
+    PERCEPT_ASSIGN_OR_RETURN(const double moved, PlaceLatentParts(*model, model->components[ci],
+                                                                  options.latent_search, threads, &placed));
+    spdlog::info("train-parts: {}latent round {}: parts placed a median {:.2f} cells from their anchors", what,
+                 round + 1, moved);
+    // Objects whose parts could not be placed (no level fits) are skipped,
+    // as TrainComponent skips them.
+    std::vector<const AnnotatedObject*> usable;
+    for (const AnnotatedObject* o : view)
+      if (o->parts.size() == model->components[ci].parts.size()) usable.push_back(o);
+    *rep = ComponentReport();
+    PERCEPT_RETURN_IF_ERROR(TrainComponent(usable, negatives, options, threads, ci, false, rng, model, rep));
+  }
+  return Status::Ok();
+}
+
 }  // namespace
 
 StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
@@ -515,9 +691,15 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
                                    const PartTrainOptions& options, PartTrainReport* report) {
   PartTrainReport rep;
   if (objects.size() < 10) return InvalidArgument("train-parts: need at least 10 annotated objects, got " + std::to_string(objects.size()));
-  const size_t nparts = objects[0].parts.size();
+  if (options.latent_parts < 0 || options.latent_rounds < 1 || options.latent_search < 1)
+    return InvalidArgument("train-parts: latent_parts must be >= 0, latent_rounds and latent_search >= 1");
+  const bool latent = options.latent_parts > 0;
+  if (latent && !options.parents.empty())
+    return InvalidArgument("train-parts: parents: latent parts form a star around the root");
+  // Latent parts: the objects' part centres, if any, are not used.
+  const size_t nparts = latent ? static_cast<size_t>(options.latent_parts) : objects[0].parts.size();
   for (const AnnotatedObject& o : objects) {
-    if (o.parts.size() != nparts)
+    if (!latent && o.parts.size() != nparts)
       return InvalidArgument("train-parts: " + o.image_path + ": " + std::to_string(o.parts.size()) +
                              " parts, the first object has " + std::to_string(nparts));
     if (!(o.box.width() > 0 && o.box.height() > 0)) return InvalidArgument("train-parts: " + o.image_path + ": empty box");
@@ -568,7 +750,9 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
   std::vector<double> scores;
   for (size_t ci = 0; ci < k; ++ci) {
     ComponentReport cr;
-    PERCEPT_RETURN_IF_ERROR(TrainComponent(groups[ci], negatives, options, threads, ci, &rng, &model, &cr));
+    PERCEPT_RETURN_IF_ERROR(options.latent_parts > 0
+                                ? TrainLatentComponent(groups[ci], negatives, options, threads, ci, &rng, &model, &cr)
+                                : TrainComponent(groups[ci], negatives, options, threads, ci, false, &rng, &model, &cr));
     rep.objects += cr.objects;
     rep.negatives.insert(rep.negatives.end(), cr.negatives.begin(), cr.negatives.end());
     rep.training_error.insert(rep.training_error.end(), cr.training_error.begin(), cr.training_error.end());

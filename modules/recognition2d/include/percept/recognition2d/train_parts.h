@@ -44,6 +44,20 @@ struct PartTrainOptions {
   // cut into this many equal groups, one component trained on each (as
   // voc-release starts its mixtures); each needs 10 objects.
   int components = 1;
+  // Training from boxes alone (the objects' part centres are not used) when
+  // latent_parts > 0, after voc-release's latent training: a root filter is
+  // trained on the boxes; latent_parts parts are put where that filter, read
+  // at twice its resolution, has the most positive weight energy; then,
+  // latent_rounds times, every training object's parts are placed where the
+  // current model scores them best (response minus spring cost, within
+  // latent_search cells of the anchor, the root held at the object's box)
+  // and the model is retrained on those placements as on annotated ones.
+  // Unlike voc-release's latent SVM, the root's position and scale are not
+  // latent, and each filter has its own SVM (springs by maximum likelihood)
+  // instead of one SVM over the whole model. The parts form a star.
+  int latent_parts = 0;
+  int latent_rounds = 2;
+  int latent_search = 4;
   int root_cells = 6;        // the root filter's longer side, cells
   int part_cells = 4;        // each part filter's side, cells at twice the root's resolution
   double svm_c = 0.01;       // the SVM's cost of a margin violation
@@ -94,9 +108,10 @@ AnnotatedObject FaceObject(const std::string& image_path, const Eigen::Matrix<do
 // (its centre); blank lines and lines starting with '#' are skipped. The
 // part names are returned in `names`; when `names` already holds some, the
 // file must list the same parts in the same order. Errors name the file and
-// line:col.
+// line:col. With `box_only` (training with latent parts) a file may hold the
+// box alone.
 StatusOr<AnnotatedObject> ReadPartAnnotation(const std::string& path, const std::string& image_path,
-                                             std::vector<std::string>* names);
+                                             std::vector<std::string>* names, bool box_only = false);
 
 // Average precision (VOC's area under the interpolated precision/recall
 // curve) of scored boxes against ground-truth boxes per image at the given
