@@ -265,9 +265,14 @@ TEST(TrainPartModel, LatentPartsFromBoxesAloneFollowWanderingBlobs) {
   // 5: 11-12 boxed, ratios 0.28-0.66).
   EXPECT_GE(boxed, 10);
   EXPECT_LT(part_median, 0.75 * rest_median);
-  // Latent parts form a star.
+  // Latent parts form a star, and fit in the root at twice its resolution.
   opt.parents = {-1, 0};
   EXPECT_EQ(TrainPartModel(objects, negatives, opt, nullptr).status().code(), StatusCode::kInvalidArgument);
+  opt.parents.clear();
+  opt.part_cells = 13;
+  const Status too_big = TrainPartModel(objects, negatives, opt, nullptr).status();
+  EXPECT_EQ(too_big.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(too_big.message().find("part_cells 13 exceeds the root filter"), std::string::npos) << too_big.message();
 }
 
 }  // namespace

@@ -549,13 +549,11 @@ Status TrainComponent(const std::vector<const AnnotatedObject*>& objects,
 // energy cleared once taken. Each part gets its window's weights as its
 // filter, the window as its anchor, and voc-release's first springs (0.1 per
 // squared cell, here in the calibrated filters' log-likelihood units).
-Status InitialParts(Component* c, int count, const PartTrainOptions& options, int interval) {
+// The part windows must fit in the root at twice its resolution (checked by
+// TrainPartModel).
+void InitialParts(Component* c, int count, const PartTrainOptions& options, int interval) {
   const FeatureMap& root = c->root;
   const int w2 = 2 * root.width, h2 = 2 * root.height, pc = options.part_cells;
-  if (pc > w2 || pc > h2)
-    return InvalidArgument("train-parts: part_cells " + std::to_string(pc) + " exceeds the root filter (" +
-                           std::to_string(root.width) + "x" + std::to_string(root.height) +
-                           " cells) at twice its resolution");
   FeatureMap up(w2, h2);
   Eigen::ArrayXXd energy(h2, w2);
   for (int y = 0; y < h2; ++y) {
@@ -603,7 +601,6 @@ Status InitialParts(Component* c, int count, const PartTrainOptions& options, in
     energy.block(best.y(), best.x(), pc, pc) = 0.0;
     c->parts.push_back(std::move(part));
   }
-  return Status::Ok();
 }
 
 // The latent step: each object's part centres (image pixels, written into
@@ -663,7 +660,7 @@ Status TrainLatentComponent(const std::vector<const AnnotatedObject*>& objects,
     ComponentReport root_rep;
     PERCEPT_RETURN_IF_ERROR(TrainComponent(objects, negatives, options, threads, ci, true, rng, model, &root_rep));
   }
-  PERCEPT_RETURN_IF_ERROR(InitialParts(&model->components[ci], options.latent_parts, options, model->interval));
+  InitialParts(&model->components[ci], options.latent_parts, options, model->interval);
   std::vector<AnnotatedObject> placed;
   for (const AnnotatedObject* o : objects) placed.push_back({o->image_path, o->box, {}});
   std::vector<const AnnotatedObject*> view;
@@ -727,6 +724,10 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
   model.name = options.name;
   for (const auto& g : groups) {
     PERCEPT_ASSIGN_OR_RETURN(Component comp, ComponentSkeleton(g, nparts, options, model.interval));
+    if (latent && (options.part_cells > 2 * comp.root.width || options.part_cells > 2 * comp.root.height))
+      return InvalidArgument("train-parts: part_cells " + std::to_string(options.part_cells) +
+                             " exceeds the root filter (" + std::to_string(comp.root.width) + "x" +
+                             std::to_string(comp.root.height) + " cells) at twice its resolution");
     model.components.push_back(std::move(comp));
   }
 
