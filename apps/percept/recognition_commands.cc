@@ -238,7 +238,7 @@ Status ReadPartTrainOptions(const std::string& path, recognition2d::PartTrainOpt
   const std::vector<std::string> keys = {"name", "components", "root_cells", "part_cells", "svm_c", "mining_rounds",
                                          "random_negatives", "hard_negatives", "max_negative_side",
                                          "min_threshold", "false_detections_per_image", "latent_parts",
-                                         "latent_rounds", "latent_search"};
+                                         "latent_rounds", "latent_search", "latent_joint_rounds"};
   return ReadOptionsFile(path, keys, [&](const std::string& key, const YAML::Node& v, const std::string& at) {
     auto int_in = [&](int lo, int hi, int* out) {
       *out = v.as<int>();
@@ -260,6 +260,7 @@ Status ReadPartTrainOptions(const std::string& path, recognition2d::PartTrainOpt
     if (key == "latent_parts") return int_in(0, 32, &o->latent_parts);
     if (key == "latent_rounds") return int_in(1, 10, &o->latent_rounds);
     if (key == "latent_search") return int_in(1, 16, &o->latent_search);
+    if (key == "latent_joint_rounds") return int_in(0, 10, &o->latent_joint_rounds);
     const double x = v.as<double>();
     if (key == "svm_c") {
       if (!(x > 0)) return InvalidArgument(at + "svm_c: expected a positive cost");

@@ -149,7 +149,7 @@ TEST(PartTraining, FaceStarModelFindsAfwFaces) {
 
 // The stretch goal of training from boxes alone: the same faces without
 // their landmark groups, 8 latent parts (voc-release's count) placed by the
-// model itself, against the root filter alone trained on the same boxes.
+// model itself, against the same without the joint SVM.
 TEST(PartTraining, FaceModelFromBoxesAloneFindsAfwFaces) {
   if (!HaveData()) GTEST_SKIP() << kNoData;
   std::vector<AnnotatedObject> objects;
@@ -169,23 +169,24 @@ TEST(PartTraining, FaceModelFromBoxesAloneFindsAfwFaces) {
   EXPECT_GE(report.objects, 800);
   AfwResult r;
   ASSERT_NO_FATAL_FAILURE(EvaluateOnAfw(*model, &r));
-  // The root filter alone, trained on the same boxes.
-  opt.latent_parts = 0;
-  StatusOr<PartModel> root = TrainPartModel(objects, negatives, opt, nullptr);
-  ASSERT_TRUE(root.ok()) << root.status().message();
-  ASSERT_TRUE(root->components[0].parts.empty());
-  AfwResult rr;
-  ASSERT_NO_FATAL_FAILURE(EvaluateOnAfw(*root, &rr));
-  std::printf("AP@0.5 with latent parts %.3f (NMS by IoU %.3f), root alone %.3f (%.3f)\n", r.ap, r.ap_union, rr.ap,
-              rr.ap_union);
-  // Measured 2026-12-24: latent parts AP 0.833, 0.909 with NMS by IoU, 183 of
-  // the 203 faces found at the threshold (among 308 detections); the root
-  // alone 0.833 and 0.806 (191 among 1066). With the landmark groups as
-  // annotated parts: 0.871 and 0.938 (the test above).
-  EXPECT_GT(r.ap, 0.75);
-  EXPECT_GT(r.ap_union, 0.85);
-  EXPECT_GT(r.ap_union, rr.ap_union + 0.05);
-  EXPECT_GE(r.found_at_threshold, static_cast<int>(0.85 * r.faces));
+  // The same without the joint SVM's rounds (filter by filter only).
+  opt.latent_joint_rounds = 0;
+  StatusOr<PartModel> per_filter = TrainPartModel(objects, negatives, opt, nullptr);
+  ASSERT_TRUE(per_filter.ok()) << per_filter.status().message();
+  AfwResult rf;
+  ASSERT_NO_FATAL_FAILURE(EvaluateOnAfw(*per_filter, &rf));
+  std::printf("AP@0.5 (NMS by IoU 0.3): latent parts %.3f (%.3f), without the joint SVM %.3f (%.3f)\n", r.ap,
+              r.ap_union, rf.ap, rf.ap_union);
+  // Measured 2026-12-24: latent parts with the joint SVM AP 0.903, 0.940 with
+  // NMS by IoU, 202 of the 203 faces found at the threshold (among 513
+  // detections); without it 0.833 and 0.909 (183 among 308). The root filter
+  // alone on the same boxes: 0.833 and 0.806 (191 among 1066; see
+  // docs/benchmarks.md). With the landmark groups as annotated parts: 0.871
+  // and 0.938 (the test above).
+  EXPECT_GT(r.ap, 0.85);
+  EXPECT_GT(r.ap_union, 0.90);
+  EXPECT_GT(r.ap, rf.ap + 0.03);
+  EXPECT_GE(r.found_at_threshold, static_cast<int>(0.95 * r.faces));
 }
 
 }  // namespace

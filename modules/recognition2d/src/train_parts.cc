@@ -651,6 +651,123 @@ StatusOr<double> PlaceLatentParts(const PartModel& model, const Component& c, in
   return all.empty() ? 0.0 : Percentile(all, 0.5);
 }
 
+// The features of a whole placement of component `c` (root at cell (rx, ry)
+// of root level `level`, part i's top-left at cells[i] of the part level), in
+// the order of the joint weights: the root's window, then per part its
+// window and its deformation features -(tx^2, tx, ty^2, ty), t = anchored
+// position - part position, so that weights . features = root response +
+// sum of part responses - spring costs. False when a window leaves the map.
+bool PlacementFeatures(const FeaturePyramid& p, const Component& c, int interval, size_t level, int rx, int ry,
+                       const std::vector<Eigen::Vector2i>& cells, Features* out) {
+  Features win;
+  if (!Window(p.levels[level].features, rx, ry, c.root.width, c.root.height, &win)) return false;
+  *out = win;
+  const FeatureMap& m = p.levels[level - static_cast<size_t>(interval)].features;
+  for (size_t i = 0; i < c.parts.size(); ++i) {
+    const Part& part = c.parts[i];
+    if (!Window(m, cells[i].x(), cells[i].y(), part.filter.width, part.filter.height, &win)) return false;
+    out->insert(out->end(), win.begin(), win.end());
+    const Eigen::Vector2i t = PartAnchor(part, rx, ry, p.pad_x, p.pad_y) - cells[i];
+    out->insert(out->end(), {-static_cast<float>(t.x() * t.x()), -static_cast<float>(t.x()),
+                             -static_cast<float>(t.y() * t.y()), -static_cast<float>(t.y())});
+  }
+  return true;
+}
+
+// voc-release's latent SVM over component `ci` as a whole, from the model
+// trained filter by filter: latent_joint_rounds times, the positives are the
+// objects' best placements under the current model (root at its box), the
+// negatives are added to from the component's best detections on the
+// negative images, one SVM is trained over every filter and spring at once
+// (springs kept convex: quadratic weights at least 0.01) and its score is
+// calibrated to a log-likelihood ratio.
+Status TrainJointComponent(std::vector<AnnotatedObject>* placed,
+                           const std::vector<FeaturePyramid>& negatives, const PartTrainOptions& options,
+                           int threads, size_t ci, std::mt19937* rng, PartModel* model, ComponentReport* rep) {
+  const int interval = model->interval;
+  std::vector<Features> neg;
+  for (int round = 0; round < options.latent_joint_rounds; ++round) {
+    Component& c = model->components[ci];
+    PERCEPT_ASSIGN_OR_RETURN(const double moved,
+                             PlaceLatentParts(*model, c, options.latent_search, threads, placed));
+    std::vector<Features> pos(placed->size());
+    std::vector<char> ok(placed->size(), 0);
+    PERCEPT_RETURN_IF_ERROR(ParallelFor(placed->size(), threads, [&](size_t oi, int) {
+      const AnnotatedObject& o = (*placed)[oi];
+      if (o.parts.size() != c.parts.size()) return Status::Ok();
+      StatusOr<Image> im = ReadImage(o.image_path);
+      if (!im.ok()) return Status::Ok();
+      const FeaturePyramid p = BuildPyramidFor(*model, *im, 1);
+      const std::optional<RootPlace> root = PlaceRoot(p, interval, c.root.width, o.box);
+      if (!root) return Status::Ok();
+      std::vector<Eigen::Vector2i> cells;
+      for (size_t i = 0; i < c.parts.size(); ++i)
+        cells.push_back(PartCell(p, root->level - static_cast<size_t>(interval), o.parts[i], 0.5 * c.parts[i].filter.width));
+      ok[oi] = PlacementFeatures(p, c, interval, root->level, root->x, root->y, cells, &pos[oi]);
+      return Status::Ok();
+    }));
+    std::vector<Features> positives;
+    for (size_t i = 0; i < pos.size(); ++i)
+      if (ok[i]) positives.push_back(std::move(pos[i]));
+    if (positives.size() < 10) return FailedPrecondition("train-parts: fewer than 10 objects for the joint SVM");
+    // Hard negatives: the component's best detections on every negative image.
+    DetectOptions dop;
+    dop.use_model_threshold = false;
+    dop.threshold = -std::numeric_limits<double>::infinity();
+    dop.clip_to_image = false;
+    dop.inference = Inference::kExact;
+    dop.max_detections = options.hard_negatives * static_cast<int>(model->components.size());
+    const size_t before = neg.size();
+    for (const FeaturePyramid& p : negatives) {
+      int taken = 0;
+      for (const Detection& d : DetectParts(*model, p, dop)) {
+        if (static_cast<size_t>(d.component) != ci) continue;
+        if (taken >= options.hard_negatives) break;
+        const size_t level = static_cast<size_t>(d.level);
+        const int rx = CellAt(p, level, d.box.x1, false), ry = CellAt(p, level, d.box.y1, true);
+        std::vector<Eigen::Vector2i> cells;
+        for (size_t i = 0; i < c.parts.size(); ++i) {
+          const Box& b = d.parts[i].box;
+          cells.push_back(PartCell(p, level - static_cast<size_t>(interval),
+                                   Eigen::Vector2d(0.5 * (b.x1 + b.x2), 0.5 * (b.y1 + b.y2)),
+                                   0.5 * c.parts[i].filter.width));
+        }
+        Features f;
+        if (PlacementFeatures(p, c, interval, level, rx, ry, cells, &f)) {
+          neg.push_back(std::move(f));
+          ++taken;
+        }
+      }
+    }
+    const Svm svm = TrainSvm(positives, neg, options.svm_c, rng);
+    std::vector<double> sp, sn;
+    for (const Features& x : positives) sp.push_back(svm.Score(x));
+    for (const Features& x : neg) sn.push_back(svm.Score(x));
+    const std::array<double, 2> ab = Platt(sp, sn);
+    const double prior = std::log(static_cast<double>(sp.size()) / static_cast<double>(sn.size()));
+    // Back into the component, calibrated.
+    size_t k = 0;
+    for (float& v : c.root.data) v = static_cast<float>(ab[0] * svm.w[k++]);
+    for (Part& part : c.parts) {
+      for (float& v : part.filter.data) v = static_cast<float>(ab[0] * svm.w[k++]);
+      for (int j = 0; j < 4; ++j) {
+        double wj = svm.w[k++];
+        if (j % 2 == 0) wj = std::max(wj, 0.01);
+        part.deformation[static_cast<size_t>(j)] = ab[0] * wj;
+      }
+    }
+    c.bias = ab[0] * svm.b + ab[1] - prior;
+    const double wrong = static_cast<double>(std::count_if(sp.begin(), sp.end(), [](double v) { return v < 0; }) +
+                                             std::count_if(sn.begin(), sn.end(), [](double v) { return v >= 0; }));
+    spdlog::info("train-parts: joint round {}: parts a median {:.2f} cells from their anchors; {} positives, {} "
+                 "negatives ({} new), training error {:.3f}",
+                 round + 1, moved, sp.size(), sn.size(), neg.size() - before, wrong / (sp.size() + sn.size()));
+    rep->positive_scores.clear();
+    for (double v : sp) rep->positive_scores.push_back(ab[0] * v + ab[1] - prior);
+  }
+  return Status::Ok();
+}
+
 // Component `ci` from its objects' boxes alone (PartTrainOptions::latent_parts).
 Status TrainLatentComponent(const std::vector<const AnnotatedObject*>& objects,
                             const std::vector<FeaturePyramid>& negatives, const PartTrainOptions& options,
@@ -678,6 +795,8 @@ Status TrainLatentComponent(const std::vector<const AnnotatedObject*>& objects,
     *rep = ComponentReport();
     PERCEPT_RETURN_IF_ERROR(TrainComponent(usable, negatives, options, threads, ci, false, rng, model, rep));
   }
+  if (options.latent_joint_rounds > 0)
+    PERCEPT_RETURN_IF_ERROR(TrainJointComponent(&placed, negatives, options, threads, ci, rng, model, rep));
   return Status::Ok();
 }
 
@@ -688,8 +807,10 @@ StatusOr<PartModel> TrainPartModel(const std::vector<AnnotatedObject>& objects,
                                    const PartTrainOptions& options, PartTrainReport* report) {
   PartTrainReport rep;
   if (objects.size() < 10) return InvalidArgument("train-parts: need at least 10 annotated objects, got " + std::to_string(objects.size()));
-  if (options.latent_parts < 0 || options.latent_rounds < 1 || options.latent_search < 1)
-    return InvalidArgument("train-parts: latent_parts must be >= 0, latent_rounds and latent_search >= 1");
+  if (options.latent_parts < 0 || options.latent_rounds < 1 || options.latent_search < 1 ||
+      options.latent_joint_rounds < 0)
+    return InvalidArgument(
+        "train-parts: latent_parts and latent_joint_rounds must be >= 0, latent_rounds and latent_search >= 1");
   const bool latent = options.latent_parts > 0;
   if (latent && !options.parents.empty())
     return InvalidArgument("train-parts: parents: latent parts form a star around the root");

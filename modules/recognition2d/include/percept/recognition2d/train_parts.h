@@ -51,13 +51,17 @@ struct PartTrainOptions {
   // latent_rounds times, every training object's parts are placed where the
   // current model scores them best (response minus spring cost, within
   // latent_search cells of the anchor, the root held at the object's box)
-  // and the model is retrained on those placements as on annotated ones.
-  // Unlike voc-release's latent SVM, the root's position and scale are not
-  // latent, and each filter has its own SVM (springs by maximum likelihood)
-  // instead of one SVM over the whole model. The parts form a star.
+  // and the model is retrained on those placements as on annotated ones,
+  // filter by filter. Last, latent_joint_rounds rounds of voc-release's
+  // latent SVM: the positives placed again by the current model, hard
+  // negatives added from its best detections on the negative images, and one
+  // SVM over every filter and spring of the component at once, calibrated to
+  // a log-likelihood ratio. Unlike voc-release, the root's position and scale
+  // are not latent (it stays at the object's box). The parts form a star.
   int latent_parts = 0;
   int latent_rounds = 2;
   int latent_search = 4;
+  int latent_joint_rounds = 2;
   int root_cells = 6;        // the root filter's longer side, cells
   int part_cells = 4;        // each part filter's side, cells at twice the root's resolution
   double svm_c = 0.01;       // the SVM's cost of a margin violation
