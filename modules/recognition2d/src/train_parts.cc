@@ -744,6 +744,10 @@ Status TrainJointComponent(std::vector<AnnotatedObject>* placed,
     for (const Features& x : positives) sp.push_back(svm.Score(x));
     for (const Features& x : neg) sn.push_back(svm.Score(x));
     const std::array<double, 2> ab = Platt(sp, sn);
+    if (!(ab[0] > 0)) {  // the SVM does not rank the positives higher: keep the model as it is
+      spdlog::warn("train-parts: joint round {}: the SVM does not separate the objects; the model is kept", round + 1);
+      break;
+    }
     const double prior = std::log(static_cast<double>(sp.size()) / static_cast<double>(sn.size()));
     // Back into the component, calibrated.
     size_t k = 0;
