@@ -195,6 +195,10 @@ TEST(TrainPartsCli, TrainsFromBoxesAloneWithLatentParts) {
   EXPECT_NE(r.out.find("40 annotated objects"), std::string::npos) << r.out;
   EXPECT_NE(r.out.find("2 parts at twice its resolution"), std::string::npos) << r.out;
   EXPECT_NE(r.err.find("latent round 2"), std::string::npos) << r.err;
+  StatusOr<recognition2d::PartModel> m = recognition2d::ReadPartModel(model);
+  ASSERT_TRUE(m.ok()) << m.status().message();
+  ASSERT_EQ(m->components[0].parts.size(), 2u);
+  EXPECT_EQ(m->components[0].parts[1].name, "part1");
   int right = 0;
   ASSERT_NO_FATAL_FAILURE(CountFoundPlates(dir, model, &right));
   EXPECT_EQ(right, 4);

@@ -588,8 +588,7 @@ void InitialParts(Component* c, int count, const PartTrainOptions& options, int 
         }
       }
     Part part;
-    part.name = static_cast<size_t>(count) == options.part_names.size() ? options.part_names[static_cast<size_t>(k)]
-                                                                       : "part" + std::to_string(k);
+    part.name = "part" + std::to_string(k);  // not any annotated part's: the data place it
     part.parent = -1;
     part.level_offset = interval;
     part.anchor = best;
