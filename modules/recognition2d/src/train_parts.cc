@@ -158,6 +158,28 @@ std::array<double, 2> Platt(const std::vector<double>& pos, const std::vector<do
   return {a, b};
 }
 
+// An SVM's scores on its training positives and negatives made a
+// log-likelihood ratio: Platt's log-odds a s + b less the training prior,
+// that is a s + offset. `error` is the share of training windows on the
+// wrong side of 0.
+struct Calibration {
+  double scale = 1, offset = 0, error = 0;
+};
+Calibration Calibrate(const std::vector<double>& sp, const std::vector<double>& sn) {
+  const std::array<double, 2> ab = Platt(sp, sn);
+  const double prior = std::log(static_cast<double>(sp.size()) / static_cast<double>(sn.size()));
+  const double wrong = static_cast<double>(std::count_if(sp.begin(), sp.end(), [](double v) { return v < 0; }) +
+                                           std::count_if(sn.begin(), sn.end(), [](double v) { return v >= 0; }));
+  return {ab[0], ab[1] - prior, wrong / static_cast<double>(sp.size() + sn.size())};
+}
+
+// A filter's response to a window of its size (FeatureMap order).
+double Response(const FeatureMap& filter, const Features& window) {
+  double v = 0;
+  for (size_t k = 0; k < window.size(); ++k) v += double(filter.data[k]) * window[k];
+  return v;
+}
+
 struct FilterData {
   int w = 0, h = 0;
   bool root = false;
@@ -497,16 +519,12 @@ Status TrainComponent(const std::vector<const AnnotatedObject*>& objects,
     std::vector<double> sp, sn;
     for (const Features& x : f.pos) sp.push_back(svms[fi].Score(x));
     for (const Features& x : f.neg) sn.push_back(svms[fi].Score(x));
-    const double wrong = static_cast<double>(std::count_if(sp.begin(), sp.end(), [](double s) { return s < 0; }) +
-                                             std::count_if(sn.begin(), sn.end(), [](double s) { return s >= 0; }));
-    rep->training_error.push_back(wrong / static_cast<double>(sp.size() + sn.size()));
+    const Calibration cal = Calibrate(sp, sn);
+    rep->training_error.push_back(cal.error);
     rep->negatives.push_back(static_cast<int>(sn.size()));
-    const std::array<double, 2> ab = Platt(sp, sn);
-    // log-odds minus the training prior: a log-likelihood ratio.
-    const double prior = std::log(static_cast<double>(sp.size()) / static_cast<double>(sn.size()));
     FeatureMap& filter = fi == 0 ? c.root : c.parts[fi - 1].filter;
-    for (size_t k = 0; k < filter.data.size(); ++k) filter.data[k] = static_cast<float>(ab[0] * svms[fi].w[k]);
-    bias += ab[0] * svms[fi].b + ab[1] - prior;
+    for (size_t k = 0; k < filter.data.size(); ++k) filter.data[k] = static_cast<float>(cal.scale * svms[fi].w[k]);
+    bias += cal.scale * svms[fi].b + cal.offset;
     spdlog::info("train-parts: {}filter {} ({}x{} cells): {} positives, {} negatives, training error {:.3f}", what,
                  fi == 0 ? std::string("root") : c.parts[fi - 1].name, f.w, f.h, sp.size(), sn.size(),
                  rep->training_error.back());
@@ -526,17 +544,12 @@ Status TrainComponent(const std::vector<const AnnotatedObject*>& objects,
     part.deformation = {1.0 / (2 * var.x()), -delta.x() / var.x(), 1.0 / (2 * var.y()), -delta.y() / var.y()};
   }
   // The training objects' scores at their annotation (reported).
-  auto dot = [](const FeatureMap& f, const Features& x) {
-    double v = 0;
-    for (size_t j = 0; j < x.size(); ++j) v += double(f.data[j]) * x[j];
-    return v;
-  };
   for (size_t k = 0; k < filters[0].pos.size(); ++k) {
-    double s = c.bias + dot(c.root, filters[0].pos[k]);
+    double s = c.bias + Response(c.root, filters[0].pos[k]);
     for (size_t i = 0; i < nparts; ++i) {
       const Part& part = c.parts[i];
       const Eigen::Vector2d t = part.anchor.cast<double>() - offsets[i][k];
-      s += dot(part.filter, filters[1 + i].pos[k]) - part.DeformationCost(t.x(), t.y());
+      s += Response(part.filter, filters[1 + i].pos[k]) - part.DeformationCost(t.x(), t.y());
     }
     rep->positive_scores.push_back(s);
   }
@@ -602,54 +615,6 @@ void InitialParts(Component* c, int count, const PartTrainOptions& options, int 
   }
 }
 
-// The latent step: each object's part centres (image pixels, written into
-// its `parts`) where component `c` scores them best with its root held at
-// the object's box: the part filter's response minus its spring cost, over
-// `search` cells either side of the anchor. Objects that no pyramid level
-// fits are left as they are (TrainComponent skips them). Returns the median
-// distance the parts moved from their anchors, in part cells.
-StatusOr<double> PlaceLatentParts(const PartModel& model, const Component& c, int search, int threads,
-                                  std::vector<AnnotatedObject>* objects) {
-  const int interval = model.interval;
-  std::vector<std::vector<double>> moved(objects->size());
-  PERCEPT_RETURN_IF_ERROR(ParallelFor(objects->size(), threads, [&](size_t oi, int) {
-    AnnotatedObject& o = (*objects)[oi];
-    StatusOr<Image> im = ReadImage(o.image_path);
-    if (!im.ok()) return Status::Ok();  // TrainComponent warns
-    const FeaturePyramid p = BuildPyramidFor(model, *im, 1);
-    const std::optional<RootPlace> root = PlaceRoot(p, interval, c.root.width, o.box);
-    if (!root) return Status::Ok();
-    const size_t pl = root->level - static_cast<size_t>(interval);
-    const FeatureMap& m = p.levels[pl].features;
-    std::vector<Eigen::Vector2d> centres;
-    Features win;
-    for (const Part& part : c.parts) {
-      const int w = part.filter.width, h = part.filter.height;
-      const Eigen::Vector2i a = PartAnchor(part, root->x, root->y, p.pad_x, p.pad_y);
-      Eigen::Vector2i best = a;
-      double best_score = -std::numeric_limits<double>::infinity();
-      for (int dy = -search; dy <= search; ++dy)
-        for (int dx = -search; dx <= search; ++dx) {
-          if (!Window(m, a.x() + dx, a.y() + dy, w, h, &win)) continue;
-          double s = 0;
-          for (size_t k = 0; k < win.size(); ++k) s += double(part.filter.data[k]) * win[k];
-          s -= part.DeformationCost(-dx, -dy);  // t = anchored position - part position
-          if (s > best_score) {
-            best_score = s;
-            best = {a.x() + dx, a.y() + dy};
-          }
-        }
-      moved[oi].push_back((best - a).cast<double>().norm());
-      centres.push_back(PartCentre(p, pl, best, 0.5 * w));
-    }
-    o.parts = std::move(centres);
-    return Status::Ok();
-  }));
-  std::vector<double> all;
-  for (const auto& v : moved) all.insert(all.end(), v.begin(), v.end());
-  return all.empty() ? 0.0 : Percentile(all, 0.5);
-}
-
 // The features of a whole placement of component `c` (root at cell (rx, ry)
 // of root level `level`, part i's top-left at cells[i] of the part level), in
 // the order of the joint weights: the root's window, then per part its
@@ -673,6 +638,60 @@ bool PlacementFeatures(const FeaturePyramid& p, const Component& c, int interval
   return true;
 }
 
+// The latent step: each object's part centres (image pixels, written into
+// its `parts`) where component `c` scores them best with its root held at
+// the object's box: the part filter's response minus its spring cost, over
+// `search` cells either side of the anchor. Objects that no pyramid level
+// fits are left as they are (TrainComponent skips them). With `features`,
+// each object's PlacementFeatures there too (empty when a window leaves the
+// map or the object is left as it is). Returns the median distance the parts
+// moved from their anchors, in part cells.
+StatusOr<double> PlaceLatentParts(const PartModel& model, const Component& c, int search, int threads,
+                                  std::vector<AnnotatedObject>* objects, std::vector<Features>* features = nullptr) {
+  const int interval = model.interval;
+  std::vector<std::vector<double>> moved(objects->size());
+  if (features) features->assign(objects->size(), Features());
+  PERCEPT_RETURN_IF_ERROR(ParallelFor(objects->size(), threads, [&](size_t oi, int) {
+    AnnotatedObject& o = (*objects)[oi];
+    StatusOr<Image> im = ReadImage(o.image_path);
+    if (!im.ok()) return Status::Ok();  // TrainComponent warns
+    const FeaturePyramid p = BuildPyramidFor(model, *im, 1);
+    const std::optional<RootPlace> root = PlaceRoot(p, interval, c.root.width, o.box);
+    if (!root) return Status::Ok();
+    const size_t pl = root->level - static_cast<size_t>(interval);
+    const FeatureMap& m = p.levels[pl].features;
+    std::vector<Eigen::Vector2d> centres;
+    std::vector<Eigen::Vector2i> cells;
+    Features win;
+    for (const Part& part : c.parts) {
+      const int w = part.filter.width, h = part.filter.height;
+      const Eigen::Vector2i a = PartAnchor(part, root->x, root->y, p.pad_x, p.pad_y);
+      Eigen::Vector2i best = a;
+      double best_score = -std::numeric_limits<double>::infinity();
+      for (int dy = -search; dy <= search; ++dy)
+        for (int dx = -search; dx <= search; ++dx) {
+          if (!Window(m, a.x() + dx, a.y() + dy, w, h, &win)) continue;
+          // t = anchored position - part position
+          const double s = Response(part.filter, win) - part.DeformationCost(-dx, -dy);
+          if (s > best_score) {
+            best_score = s;
+            best = {a.x() + dx, a.y() + dy};
+          }
+        }
+      moved[oi].push_back((best - a).cast<double>().norm());
+      centres.push_back(PartCentre(p, pl, best, 0.5 * w));
+      cells.push_back(best);
+    }
+    o.parts = std::move(centres);
+    if (features && !PlacementFeatures(p, c, interval, root->level, root->x, root->y, cells, &(*features)[oi]))
+      (*features)[oi].clear();
+    return Status::Ok();
+  }));
+  std::vector<double> all;
+  for (const auto& v : moved) all.insert(all.end(), v.begin(), v.end());
+  return all.empty() ? 0.0 : Percentile(all, 0.5);
+}
+
 // voc-release's latent SVM over component `ci` as a whole, from the model
 // trained filter by filter: latent_joint_rounds times, the positives are the
 // objects' best placements under the current model (root at its box), the
@@ -687,27 +706,12 @@ Status TrainJointComponent(std::vector<AnnotatedObject>* placed,
   std::vector<Features> neg;
   for (int round = 0; round < options.latent_joint_rounds; ++round) {
     Component& c = model->components[ci];
+    std::vector<Features> placements;
     PERCEPT_ASSIGN_OR_RETURN(const double moved,
-                             PlaceLatentParts(*model, c, options.latent_search, threads, placed));
-    std::vector<Features> pos(placed->size());
-    std::vector<char> ok(placed->size(), 0);
-    PERCEPT_RETURN_IF_ERROR(ParallelFor(placed->size(), threads, [&](size_t oi, int) {
-      const AnnotatedObject& o = (*placed)[oi];
-      if (o.parts.size() != c.parts.size()) return Status::Ok();
-      StatusOr<Image> im = ReadImage(o.image_path);
-      if (!im.ok()) return Status::Ok();
-      const FeaturePyramid p = BuildPyramidFor(*model, *im, 1);
-      const std::optional<RootPlace> root = PlaceRoot(p, interval, c.root.width, o.box);
-      if (!root) return Status::Ok();
-      std::vector<Eigen::Vector2i> cells;
-      for (size_t i = 0; i < c.parts.size(); ++i)
-        cells.push_back(PartCell(p, root->level - static_cast<size_t>(interval), o.parts[i], 0.5 * c.parts[i].filter.width));
-      ok[oi] = PlacementFeatures(p, c, interval, root->level, root->x, root->y, cells, &pos[oi]);
-      return Status::Ok();
-    }));
+                             PlaceLatentParts(*model, c, options.latent_search, threads, placed, &placements));
     std::vector<Features> positives;
-    for (size_t i = 0; i < pos.size(); ++i)
-      if (ok[i]) positives.push_back(std::move(pos[i]));
+    for (Features& f : placements)
+      if (!f.empty()) positives.push_back(std::move(f));
     if (positives.size() < 10) return FailedPrecondition("train-parts: fewer than 10 objects for the joint SVM");
     // Hard negatives: the component's best detections on every negative image.
     DetectOptions dop;
@@ -742,31 +746,28 @@ Status TrainJointComponent(std::vector<AnnotatedObject>* placed,
     std::vector<double> sp, sn;
     for (const Features& x : positives) sp.push_back(svm.Score(x));
     for (const Features& x : neg) sn.push_back(svm.Score(x));
-    const std::array<double, 2> ab = Platt(sp, sn);
-    if (!(ab[0] > 0)) {  // the SVM does not rank the positives higher: keep the model as it is
+    const Calibration cal = Calibrate(sp, sn);
+    if (!(cal.scale > 0)) {  // the SVM does not rank the positives higher: keep the model as it is
       spdlog::warn("train-parts: joint round {}: the SVM does not separate the objects; the model is kept", round + 1);
       break;
     }
-    const double prior = std::log(static_cast<double>(sp.size()) / static_cast<double>(sn.size()));
     // Back into the component, calibrated.
     size_t k = 0;
-    for (float& v : c.root.data) v = static_cast<float>(ab[0] * svm.w[k++]);
+    for (float& v : c.root.data) v = static_cast<float>(cal.scale * svm.w[k++]);
     for (Part& part : c.parts) {
-      for (float& v : part.filter.data) v = static_cast<float>(ab[0] * svm.w[k++]);
+      for (float& v : part.filter.data) v = static_cast<float>(cal.scale * svm.w[k++]);
       for (int j = 0; j < 4; ++j) {
         double wj = svm.w[k++];
         if (j % 2 == 0) wj = std::max(wj, 0.01);
-        part.deformation[static_cast<size_t>(j)] = ab[0] * wj;
+        part.deformation[static_cast<size_t>(j)] = cal.scale * wj;
       }
     }
-    c.bias = ab[0] * svm.b + ab[1] - prior;
-    const double wrong = static_cast<double>(std::count_if(sp.begin(), sp.end(), [](double v) { return v < 0; }) +
-                                             std::count_if(sn.begin(), sn.end(), [](double v) { return v >= 0; }));
+    c.bias = cal.scale * svm.b + cal.offset;
     spdlog::info("train-parts: joint round {}: parts a median {:.2f} cells from their anchors; {} positives, {} "
                  "negatives ({} new), training error {:.3f}",
-                 round + 1, moved, sp.size(), sn.size(), neg.size() - before, wrong / (sp.size() + sn.size()));
+                 round + 1, moved, sp.size(), sn.size(), neg.size() - before, cal.error);
     rep->positive_scores.clear();
-    for (double v : sp) rep->positive_scores.push_back(ab[0] * v + ab[1] - prior);
+    for (double v : sp) rep->positive_scores.push_back(cal.scale * v + cal.offset);
   }
   return Status::Ok();
 }
@@ -783,8 +784,6 @@ Status TrainLatentComponent(const std::vector<const AnnotatedObject*>& objects,
   InitialParts(&model->components[ci], options.latent_parts, options, model->interval);
   std::vector<AnnotatedObject> placed;
   for (const AnnotatedObject* o : objects) placed.push_back({o->image_path, o->box, {}});
-  std::vector<const AnnotatedObject*> view;
-  for (const AnnotatedObject& o : placed) view.push_back(&o);
   for (int round = 0; round < std::max(1, options.latent_rounds); ++round) {
     PERCEPT_ASSIGN_OR_RETURN(const double moved, PlaceLatentParts(*model, model->components[ci],
                                                                   options.latent_search, threads, &placed));
@@ -793,8 +792,8 @@ Status TrainLatentComponent(const std::vector<const AnnotatedObject*>& objects,
     // Objects whose parts could not be placed (no level fits) are skipped,
     // as TrainComponent skips them.
     std::vector<const AnnotatedObject*> usable;
-    for (const AnnotatedObject* o : view)
-      if (o->parts.size() == model->components[ci].parts.size()) usable.push_back(o);
+    for (const AnnotatedObject& o : placed)
+      if (o.parts.size() == model->components[ci].parts.size()) usable.push_back(&o);
     *rep = ComponentReport();
     PERCEPT_RETURN_IF_ERROR(TrainComponent(usable, negatives, options, threads, ci, false, rng, model, rep));
   }
