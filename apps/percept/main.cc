@@ -575,7 +575,8 @@ int main(int argc, char** argv) {
   train_parts->add_option("--config", train_parts_args.config,
                           "YAML of training options (name, components, root_cells, part_cells, svm_c, mining_rounds, "
                           "random_negatives, hard_negatives, max_negative_side, min_threshold, "
-                          "false_detections_per_image)");
+                          "false_detections_per_image, latent_parts, latent_rounds, latent_search, "
+                          "latent_joint_rounds)");
   AddThreadsOption(train_parts, &train_parts_args.threads);
 
   try {
