@@ -172,7 +172,7 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
   const std::vector<std::string> keys = {"method", "tree", "patch", "final_iterations", "salient_points",
                                          "lambdas", "validation_faces", "face_cascade", "regression_stages",
                                          "regression_cells", "regression_grid", "regression_folds", "perturbations",
-                                         "ridges", "mirror"};
+                                         "ridges", "mirror", "local_cells", "local_grid"};
   return ReadOptionsFile(path, keys, [&](const std::string& key, const YAML::Node& v, const std::string& at) {
     if (key == "method") {
       StatusOr<recognition2d::LandmarkMethod> method =
@@ -211,6 +211,14 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
       if (o->regression_cells.empty()) return InvalidArgument(at + "regression_cells: expected at least one value");
       for (int c : o->regression_cells)
         if (c < 2 || c > 32) return InvalidArgument(at + "regression_cells: expected 2 to 32 pixels per cell");
+    } else if (key == "local_cells") {
+      o->local_cells = v.as<std::vector<int>>();
+      for (int c : o->local_cells)
+        if (c < 2 || c > 32) return InvalidArgument(at + "local_cells: expected 2 to 32 pixels per cell");
+    } else if (key == "local_grid") {
+      o->local_grid = v.as<int>();
+      if (o->local_grid < 1 || o->local_grid > 6)
+        return InvalidArgument(at + "local_grid: expected 1 to 6 cells per side");
     } else if (key == "regression_grid") {
       o->regression_grid = v.as<int>();
       if (o->regression_grid < 1 || o->regression_grid > 6)
@@ -343,7 +351,10 @@ int RunTrainLandmarks(const TrainLandmarksArgs& args) {
     return 1;
   }
   std::cout << "wrote " << args.out << ": " << recognition2d::LandmarkMethodName(model->method) << ", "
-            << model->levels.size() << " level(s), " << model->regression.size() << " regression stage(s), "
+            << model->levels.size() << " level(s), " << model->regression.size() << " regression stage(s) ("
+            << std::count_if(model->regression.begin(), model->regression.end(),
+                             [](const recognition2d::RegressionStage& r) { return r.local; })
+            << " local), "
             << model->shape.basis.cols() << " shape modes, trained on "
             << model->trained_faces << " faces (" << (skipped + model->skipped_faces) << " skipped)\n";
   return 0;

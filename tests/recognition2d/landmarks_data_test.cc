@@ -74,8 +74,9 @@ Errors Evaluate(const LandmarkModel& model, const std::vector<TrainingFace>& tes
 // HELEN crops): c-CSM 0.090, PSM 0.110, ASM-like 0.119; 2026-12-23: SDM
 // 0.0445 with 7.7% of faces above 0.1; 2026-12-24, with Haar run on an
 // area-averaged copy (68 faces not found instead of 83): SDM 0.0438 and
-// 6.2%, c-CSM 0.0919, PSM 0.1091, ASM-like 0.1155. The margins below leave
-// ~10% for thread scheduling and library versions.
+// 6.2%, c-CSM 0.0919, PSM 0.1091, ASM-like 0.1155; with regression folds
+// 0.0434 and 3.6%, then with 2 local stages 0.0409 and 3.3%. The margins
+// below leave ~5-10% for thread scheduling and library versions.
 TEST(Landmarks, RegressionBeatsCascadeWhichBeatsMrfOnlyAndAsmOnAfwCrops) {
   const std::string train_dir = kData + "/faces-helen-train-crops";
   const std::string test_dir = kData + "/faces-afw-crops";
@@ -106,8 +107,10 @@ TEST(Landmarks, RegressionBeatsCascadeWhichBeatsMrfOnlyAndAsmOnAfwCrops) {
     results[method] = e;
   }
   const Errors& sdm = results[LandmarkMethod::kRegression];
-  EXPECT_LT(sdm.Median(), 0.047);  // measured 0.0434; the goal is 0.04: not reached yet
-  EXPECT_LT(sdm.Failures(0.1), 0.05);  // measured 3.6% (6.2% without regression folds)
+  // Measured 0.0409 with 3.3% failures; 0.0434 and 3.6% with a fourth global
+  // stage instead of the 2 local ones. The goal is 0.04: not reached yet.
+  EXPECT_LT(sdm.Median(), 0.043);
+  EXPECT_LT(sdm.Failures(0.1), 0.05);
   EXPECT_LT(sdm.Median(), results[LandmarkMethod::kCascade].Median());
   const Errors& ccsm = results[LandmarkMethod::kCascade];
   EXPECT_LT(ccsm.Median(), 0.10);

@@ -154,7 +154,7 @@ TEST(RegressionStage, LearnedStagesBringHeldOutStartsCloser) {
   training.ridges = {0.01, 0.1, 1.0};
   training.first_validation_face = 170;
   for (RegressionStage& st : stages) ASSERT_TRUE(internal::TrainRegressionStage(model, &st, &train, training, 2).ok());
-  EXPECT_EQ(stages[0].features(), 10 * internal::PointFeatureSize(stages[0]));
+  EXPECT_EQ(stages[0].weights.rows(), 10 * internal::PointFeatureSize(stages[0]));
   double before = 0, after = 0;
   for (int i = 200; i < 260; ++i) {
     Shape s = start(faces[i].truth);
@@ -167,6 +167,58 @@ TEST(RegressionStage, LearnedStagesBringHeldOutStartsCloser) {
   std::printf("held-out mean point error: %.2f px -> %.2f px\n", before, after);
   EXPECT_GT(before, 4.0);
   EXPECT_LT(after, 0.4 * before);
+}
+
+// Starts whose points are off the truth each on its own (up to 4 px): a
+// local stage, each point's update from its own histograms, brings held-out
+// starts closer, and closer than a global stage fitted on the same 150 faces,
+// whose 10 x 128 features per output overfit them.
+TEST(RegressionStage, LocalStageMovesEachPointByItsOwnHistograms) {
+  std::mt19937 rng(17);
+  const LandmarkModel model = EllipseModel();
+  std::vector<SyntheticFace> faces;
+  for (int i = 0; i < 200; ++i) faces.push_back(MakeFace(model.shape.mean, &rng));
+  std::uniform_real_distribution<double> u(-4, 4);
+  auto start = [&](const Shape& truth) {
+    Shape s = truth;
+    for (Eigen::Index k = 0; k < s.rows(); ++k) s.row(k) += Eigen::RowVector2d(u(rng), u(rng));
+    return s;
+  };
+  std::vector<RegressionSample> train;
+  for (int i = 0; i < 150; ++i)
+    for (int k = 0; k < 3; ++k) train.push_back({&faces[i].grey, &faces[i].truth, i, start(faces[i].truth)});
+  std::vector<Shape> held_out;
+  for (int i = 150; i < 200; ++i) held_out.push_back(start(faces[i].truth));
+  internal::RegressionTraining training;
+  training.ridges = {0.03, 0.1, 0.3, 1.0};
+  training.first_validation_face = 120;
+  double before = 0;
+  for (int i = 150; i < 200; ++i) before += (held_out[i - 150] - faces[i].truth).rowwise().norm().mean();
+  before /= 50;
+  double after[2] = {0, 0};
+  for (bool local : {false, true}) {
+    RegressionStage st;
+    st.cells = 4;
+    st.cell = 4;
+    st.local = local;
+    std::vector<RegressionSample> samples = train;
+    ASSERT_TRUE(internal::TrainRegressionStage(model, &st, &samples, training, 2).ok());
+    const int dim = internal::PointFeatureSize(st);
+    EXPECT_EQ(st.weights.rows(), local ? dim : 10 * dim);
+    EXPECT_EQ(st.weights.cols(), 20);
+    EXPECT_EQ(st.feature_mean.size(), 10 * dim);
+    for (int i = 150; i < 200; ++i)
+      after[local] += (internal::ApplyRegressionStage(model, st, faces[i].grey, held_out[i - 150]) - faces[i].truth)
+                          .rowwise()
+                          .norm()
+                          .mean();
+    after[local] /= 50;
+  }
+  std::printf("held-out mean point error: start %.2f px, global stage %.2f px, local stage %.2f px\n", before,
+              after[0], after[1]);
+  // Seeds 1-8: start 3.0-3.1 px, global 0.43-0.47 px, local 0.38-0.41 px.
+  EXPECT_LT(after[1], 0.6 * before);
+  EXPECT_LT(after[1], after[0]);
 }
 
 // With folds, a stage is the same, but each training start moves by the stage

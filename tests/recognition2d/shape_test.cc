@@ -194,7 +194,10 @@ TEST(LandmarkModelFile, RoundTripsRegressionStagesScoringAndStarts) {
   st.weights = Eigen::MatrixXf::Random(5 * 2 * 2 * 4, 10);
   st.feature_mean = Eigen::RowVectorXf::Random(5 * 2 * 2 * 4);
   st.bias = Eigen::RowVectorXf::Random(10);
-  m.regression = {st, st};
+  RegressionStage local = st;  // a local stage: one point's histograms per map
+  local.local = true;
+  local.weights = Eigen::MatrixXf::Random(2 * 2 * 4, 10);
+  m.regression = {st, st, local};
   m.scoring.points = {0, 1, 2, 3, 4};
   m.scoring.patch = 3;
   m.scoring.use_mrf = false;
@@ -208,8 +211,12 @@ TEST(LandmarkModelFile, RoundTripsRegressionStagesScoringAndStarts) {
   ASSERT_TRUE(r.ok()) << r.status().message();
   EXPECT_EQ(r->method, LandmarkMethod::kRegression);
   EXPECT_TRUE(r->levels.empty());
-  ASSERT_EQ(r->regression.size(), 2u);
+  ASSERT_EQ(r->regression.size(), 3u);
+  EXPECT_FALSE(r->regression[1].local);
   EXPECT_EQ(r->regression[1].weights, st.weights);  // float32 kept bit for bit
+  EXPECT_TRUE(r->regression[2].local);
+  EXPECT_EQ(r->regression[2].weights, local.weights);
+  EXPECT_EQ(r->regression[2].feature_mean, st.feature_mean);
   EXPECT_EQ(r->regression[1].feature_mean, st.feature_mean);
   EXPECT_EQ(r->regression[1].bias, st.bias);
   EXPECT_EQ(r->regression[1].cell, 7);
@@ -223,6 +230,15 @@ TEST(LandmarkModelFile, RoundTripsRegressionStagesScoringAndStarts) {
   r = ReadLandmarkModel(path);
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.status().message().find("regression[1]"), std::string::npos) << r.status().message();
+  // A local stage with a global stage's rows is refused too.
+  broken = m;
+  broken.regression[2].weights = st.weights;
+  ASSERT_TRUE(WriteLandmarkModel(broken, path).ok());
+  r = ReadLandmarkModel(path);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.status().message().find("regression[2].features: expected 16 (cells^2 x bins, a local stage)"),
+            std::string::npos)
+      << r.status().message();
 }
 
 TEST(NormalisedMeanError, IsTheMeanErrorOverTheOuterEyeCornerDistance) {

@@ -502,7 +502,8 @@ std::vector<Shape> HeadTurnStarts(const LandmarkModel& model, const std::vector<
 // with the start error of another face (the start's similarity relative to
 // the true one), so the starts spread as the detector's do. With `mirror`
 // (68 points), every face also enters mirrored, with its mirrored start.
-// Cells shrink from stage to stage, coarse to fine.
+// Cells shrink from stage to stage, coarse to fine; the local stages follow
+// the global ones.
 Status TrainRegression(LandmarkModel* model, const std::vector<LoadedFace>& train,
                        const std::vector<Shape>& current, int stages, const LandmarkTrainOptions& options,
                        int threads) {
@@ -557,10 +558,17 @@ Status TrainRegression(LandmarkModel* model, const std::vector<LoadedFace>& trai
                                    std::min<int>(options.validation_faces, static_cast<int>(train.size()) / 4);
   training.folds = options.regression_folds;
   const std::vector<int>& cells = options.regression_cells;
-  for (int k = 0; k < stages; ++k) {
+  const int total = stages + static_cast<int>(options.local_cells.size());
+  for (int k = 0; k < total; ++k) {
     RegressionStage stage;
-    stage.cells = options.regression_grid;
-    stage.cell = cells.empty() ? 10 : cells[std::min(static_cast<size_t>(k), cells.size() - 1)];
+    stage.local = k >= stages;
+    if (stage.local) {
+      stage.cells = options.local_grid;
+      stage.cell = options.local_cells[static_cast<size_t>(k - stages)];
+    } else {
+      stage.cells = options.regression_grid;
+      stage.cell = cells.empty() ? 10 : cells[std::min(static_cast<size_t>(k), cells.size() - 1)];
+    }
     PERCEPT_RETURN_IF_ERROR(internal::TrainRegressionStage(*model, &stage, &samples, training, threads));
     model->regression.push_back(std::move(stage));
     std::vector<double> me;
@@ -873,7 +881,7 @@ StatusOr<LandmarkModel> TrainLandmarks(const std::vector<TrainingFace>& faces,
                  l, n, level.lambda, level.radius[n / 2], Median(me));
   }
   const int stages = options.regression_stages >= 0 ? options.regression_stages
-                                                    : (options.method == LandmarkMethod::kRegression ? 4 : 0);
+                                                    : (options.method == LandmarkMethod::kRegression ? 3 : 0);
   if (stages > 0) {
     model.starts = HeadTurnStarts(model, train, options.mirror);
     model.scoring.points = all;

@@ -1,6 +1,7 @@
 // The landmark model file: JSON ("format": "percept-landmark-model",
-// "version": 2), written atomically. Version 2 adds the regression stages,
-// whose matrices are base64 float32 (json_file.h); version 1 files still load.
+// "version": 3), written atomically. Version 2 added the regression stages,
+// whose matrices are base64 float32 (json_file.h), version 3 the local ones;
+// older files still load.
 #include <nlohmann/json.hpp>
 
 #include "percept/core/atomic_file.h"
@@ -100,7 +101,7 @@ Status LevelFrom(const json& jl, int n, const std::string& at, LandmarkLevel* ou
 Status WriteLandmarkModel(const LandmarkModel& m, const std::string& path) {
   json j;
   j["format"] = "percept-landmark-model";
-  j["version"] = 2;
+  j["version"] = 3;
   j["method"] = LandmarkMethodName(m.method);
   j["points"] = m.shape.size();
   j["canvas"] = m.canvas;
@@ -128,6 +129,7 @@ Status WriteLandmarkModel(const LandmarkModel& m, const std::string& path) {
                           {"cell", r.cell},
                           {"bins", r.bins},
                           {"ridge", r.ridge},
+                          {"local", r.local},
                           {"features", w.rows()},
                           {"weights", internal::EncodeFloats(w.data(), w.size())},
                           {"feature_mean", internal::EncodeFloats(r.feature_mean.data(), r.feature_mean.size())},
@@ -148,8 +150,8 @@ StatusOr<LandmarkModel> ReadLandmarkModel(const std::string& path) {
   if (!j.is_object() || j.value("format", "") != "percept-landmark-model")
     return ParseError(path + ": not a percept landmark model (expected \"format\": \"percept-landmark-model\")");
   const int version = j.value("version", 0);
-  if (version != 1 && version != 2)
-    return ParseError(path + ": unsupported landmark-model version " + std::to_string(version) + ", expected 1 or 2");
+  if (version < 1 || version > 3)
+    return ParseError(path + ": unsupported landmark-model version " + std::to_string(version) + ", expected 1 to 3");
   LandmarkModel m;
   std::string where = "method";
   try {
@@ -198,18 +200,21 @@ StatusOr<LandmarkModel> ReadLandmarkModel(const std::string& path) {
       r.ridge = jr.value("ridge", 0.0);
       if (r.cells < 1 || r.cells > 8 || r.cell < 1 || r.cell > 64 || r.bins < 2 || r.bins > 36)
         return ParseError(path + ": " + where + ": cells (1-8), cell (1-64 px) or bins (2-36) out of range");
+      r.local = jr.value("local", false);
+      // A global stage's weights read every point's histograms, a local one's a point's.
+      const long per_point = static_cast<long>(r.cells) * r.cells * r.bins, all = n * per_point;
       const long features = jr.at("features").get<long>();
-      if (features != static_cast<long>(n) * r.cells * r.cells * r.bins)
-        return ParseError(path + ": " + where + ".features: expected " +
-                          std::to_string(static_cast<long>(n) * r.cells * r.cells * r.bins) + " (points x cells^2 x bins)");
+      if (features != (r.local ? per_point : all))
+        return ParseError(path + ": " + where + ".features: expected " + std::to_string(r.local ? per_point : all) +
+                          (r.local ? " (cells^2 x bins, a local stage)" : " (points x cells^2 x bins)"));
       r.weights.resize(features, 2 * n);
-      r.feature_mean.resize(features);
+      r.feature_mean.resize(all);
       r.bias.resize(2 * n);
       auto decode = [&](const char* key, Eigen::Index count, float* out) {
         return internal::DecodeFloats(jr.at(key).get<std::string>(), static_cast<size_t>(count), out);
       };
       if (!decode("weights", r.weights.size(), r.weights.data()) ||
-          !decode("feature_mean", features, r.feature_mean.data()) || !decode("bias", 2 * n, r.bias.data()))
+          !decode("feature_mean", all, r.feature_mean.data()) || !decode("bias", 2 * n, r.bias.data()))
         return ParseError(path + ": " + where +
                           ": weights, feature_mean or bias is not base64 of the expected number of floats");
       m.regression.push_back(std::move(r));

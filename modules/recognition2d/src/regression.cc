@@ -146,9 +146,14 @@ void RegressionFeatures(const OrientationCanvas& canvas, const RegressionStage& 
 
 Shape ApplyRegressionStage(const LandmarkModel& model, const RegressionStage& stage, const cv::Mat& grey,
                            const Shape& shape) {
-  Eigen::RowVectorXf phi(stage.features());
+  const int npts = model.shape.size(), dim = PointFeatureSize(stage);
+  Eigen::RowVectorXf phi(static_cast<Eigen::Index>(npts) * dim);
   const Described d = Describe(model, stage, grey, shape, phi.data());
-  const Eigen::RowVectorXf delta = (phi - stage.feature_mean) * stage.weights + stage.bias;
+  phi -= stage.feature_mean;
+  if (!stage.local) return Moved(d, phi * stage.weights + stage.bias);
+  Eigen::RowVectorXf delta = stage.bias;
+  for (int k = 0; k < npts; ++k)
+    delta.segment<2>(2 * k) += phi.segment(static_cast<Eigen::Index>(k) * dim, dim) * stage.weights.middleCols<2>(2 * k);
   return Moved(d, delta);
 }
 
@@ -274,6 +279,36 @@ Status FitMap(const RowMatrixXf& phi, const RowMatrixXf& target, const std::vect
   return Status::Ok();
 }
 
+// One map per point from its `dim` features (its block of phi's columns) to
+// its two target columns, each by FitMap with its own ridge; the points in
+// parallel.
+Status FitLocalMaps(const RowMatrixXf& phi, const RowMatrixXf& target, const std::vector<int>& face, Eigen::Index nt,
+                    const RegressionTraining& training, int dim, int threads, RegressionStage* fit,
+                    RowMatrixXf* deltas) {
+  const Eigen::Index n = phi.rows(), npts = target.cols() / 2;
+  fit->weights.resize(dim, target.cols());
+  fit->feature_mean.resize(phi.cols());
+  fit->bias.resize(target.cols());
+  deltas->resize(n, target.cols());
+  std::vector<double> ridges(static_cast<size_t>(npts));
+  PERCEPT_RETURN_IF_ERROR(ParallelFor(static_cast<size_t>(npts), threads, [&](size_t i, int) {
+    const Eigen::Index k = static_cast<Eigen::Index>(i);
+    RegressionStage point;
+    RowMatrixXf point_deltas;
+    PERCEPT_RETURN_IF_ERROR(FitMap(phi.middleCols(k * dim, dim), target.middleCols(2 * k, 2), face, nt,
+                                   training.ridges, training.folds, 1, &point, &point_deltas));
+    fit->weights.middleCols<2>(2 * k) = point.weights;
+    fit->feature_mean.segment(k * dim, dim) = point.feature_mean;
+    fit->bias.segment<2>(2 * k) = point.bias;
+    deltas->middleCols<2>(2 * k) = point_deltas;
+    ridges[i] = point.ridge;
+    return Status::Ok();
+  }));
+  std::nth_element(ridges.begin(), ridges.begin() + static_cast<long>(ridges.size() / 2), ridges.end());
+  fit->ridge = ridges[ridges.size() / 2];
+  return Status::Ok();
+}
+
 }  // namespace
 
 Status TrainRegressionStage(const LandmarkModel& model, RegressionStage* stage,
@@ -306,7 +341,11 @@ Status TrainRegressionStage(const LandmarkModel& model, RegressionStage* stage,
   const Eigen::Index nt =
       std::count_if(face.begin(), face.end(), [&](int f) { return f < training.first_validation_face; });
   RowMatrixXf deltas;
-  PERCEPT_RETURN_IF_ERROR(FitMap(phi, target, face, nt, training.ridges, training.folds, threads, stage, &deltas));
+  if (stage->local) {
+    PERCEPT_RETURN_IF_ERROR(FitLocalMaps(phi, target, face, nt, training, PointFeatureSize(*stage), threads, stage, &deltas));
+  } else {
+    PERCEPT_RETURN_IF_ERROR(FitMap(phi, target, face, nt, training.ridges, training.folds, threads, stage, &deltas));
+  }
   // Move every sample by its update.
   double before = 0, after = 0;
   for (Eigen::Index i = 0; i < n; ++i) {
@@ -318,9 +357,9 @@ Status TrainRegressionStage(const LandmarkModel& model, RegressionStage* stage,
       after += std::hypot(target(i, 2 * k) - delta(2 * k), target(i, 2 * k + 1) - delta(2 * k + 1));
     }
   }
-  spdlog::info("train-landmarks: regression stage (cell {} px, ridge {}): mean training error {:.2f} -> "
+  spdlog::info("train-landmarks: {}regression stage (cell {} px, ridge {}): mean training error {:.2f} -> "
                "{:.2f} canonical px over {} starts{}, {:.1f} s",
-               stage->cell, stage->ridge, before / (n * npts), after / (n * npts), n,
+               stage->local ? "local " : "", stage->cell, stage->ridge, before / (n * npts), after / (n * npts), n,
                training.folds > 1 ? fmt::format(" (moved out of {} folds)", training.folds) : std::string(),
                std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
   return Status::Ok();

@@ -48,7 +48,7 @@ struct RegressionTraining {
   int folds = 1;
 };
 
-// Learns `stage` (its cells, cell and bins set by the caller) from the
+// Learns `stage` (its cells, cell, bins and local set by the caller) from the
 // samples, then moves every sample's current shape by the stage (with folds
 // > 1: by the stage fitted without the faces of the sample's fold, face %
 // folds).

@@ -17,8 +17,9 @@
 // with asm, independent best matches projected onto the shape model.
 // Regression stages (supervised descent, Xiong & De la Torre 2013) can follow
 // the levels: each maps histograms of gradient orientation around the current
-// points linearly to the update of every point. Method sdm is those stages
-// alone, from the face box.
+// points linearly to the update of every point; local stages then map each
+// point's own histograms to its own update. Method sdm is those stages alone,
+// from the face box.
 #pragma once
 
 #include <array>
@@ -61,17 +62,22 @@ struct LandmarkLevel {
 // orientation around its current estimate in the canonical frame: cells x
 // cells spatial cells of `cell` canonical pixels, `bins` signed orientations,
 // trilinear votes under a Gaussian window, normalised as SIFT (L2, clipped at
-// 0.2, L2). The update of every point's canonical position is linear in the
-// concatenated histograms: d = (phi - feature_mean) W + bias.
+// 0.2, L2). In a global stage the update of every point's canonical position
+// is linear in the concatenated histograms phi: d = (phi - feature_mean) W +
+// bias. In a local stage each point's update is linear in its own histograms
+// alone (the local learning of Ren et al., CVPR 2014): far fewer weights per
+// point, which generalise better from a few hundred faces.
 struct RegressionStage {
   int cells = 3;
   int cell = 10;
   int bins = 8;
-  double ridge = 0;               // the ridge chosen on held-out training faces
-  Eigen::MatrixXf weights;        // features x 2n; columns (x0, y0, x1, y1, ...)
-  Eigen::RowVectorXf feature_mean;
-  Eigen::RowVectorXf bias;        // 2n
-  int features() const { return static_cast<int>(weights.rows()); }
+  double ridge = 0;               // the ridge chosen on held-out training faces (local: the median)
+  bool local = false;
+  // Global: (n x cells^2 x bins) x 2n, columns (x0, y0, x1, y1, ...). Local:
+  // (cells^2 x bins) x 2n, columns 2i and 2i + 1 applied to point i's block.
+  Eigen::MatrixXf weights;
+  Eigen::RowVectorXf feature_mean;  // n x cells^2 x bins
+  Eigen::RowVectorXf bias;          // 2n
 };
 
 struct LandmarkModel {
@@ -112,12 +118,16 @@ struct LandmarkTrainOptions {
   int validation_faces = 120;
   std::string face_cascade;     // Haar XML; "" = opencv-data's frontalface_alt2
   int threads = 0;
-  // Regression stages after the levels: -1 = 4 for method sdm, none otherwise.
+  // Regression stages after the levels: -1 = 3 for method sdm, none otherwise.
   int regression_stages = -1;
   // Cell side per stage in canonical pixels (regression_grid^2 cells per
   // point); the last repeats for further stages.
-  std::vector<int> regression_cells = {16, 12, 10, 8};
+  std::vector<int> regression_cells = {16, 12, 10};
   int regression_grid = 3;
+  // Local stages after the regression stages (when there are any), one per
+  // entry: its cell side in canonical pixels, local_grid^2 cells per point.
+  std::vector<int> local_cells = {8, 6};
+  int local_grid = 4;
   // Training starts per face for the regression: the detector's box, and
   // (perturbations - 1) more drawn from the other faces' start errors.
   int perturbations = 5;
