@@ -174,6 +174,18 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
                                          "regression_cells", "regression_grid", "regression_folds", "perturbations",
                                          "ridges", "mirror", "local_cells", "local_grid"};
   return ReadOptionsFile(path, keys, [&](const std::string& key, const YAML::Node& v, const std::string& at) {
+    // Cell sides of the regression and local stages, and their grids.
+    auto cells_in = [&](std::vector<int>* out) {
+      *out = v.as<std::vector<int>>();
+      for (int c : *out)
+        if (c < 2 || c > 32) return InvalidArgument(at + key + ": expected 2 to 32 pixels per cell");
+      return Status::Ok();
+    };
+    auto grid_in = [&](int* out) {
+      *out = v.as<int>();
+      if (*out < 1 || *out > 6) return InvalidArgument(at + key + ": expected 1 to 6 cells per side");
+      return Status::Ok();
+    };
     if (key == "method") {
       StatusOr<recognition2d::LandmarkMethod> method =
           recognition2d::ParseLandmarkMethod(v.as<std::string>());
@@ -207,22 +219,14 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
       if (o->perturbations < 1 || o->perturbations > 50)
         return InvalidArgument(at + "perturbations: expected 1 to 50");
     } else if (key == "regression_cells") {
-      o->regression_cells = v.as<std::vector<int>>();
+      PERCEPT_RETURN_IF_ERROR(cells_in(&o->regression_cells));
       if (o->regression_cells.empty()) return InvalidArgument(at + "regression_cells: expected at least one value");
-      for (int c : o->regression_cells)
-        if (c < 2 || c > 32) return InvalidArgument(at + "regression_cells: expected 2 to 32 pixels per cell");
     } else if (key == "local_cells") {
-      o->local_cells = v.as<std::vector<int>>();
-      for (int c : o->local_cells)
-        if (c < 2 || c > 32) return InvalidArgument(at + "local_cells: expected 2 to 32 pixels per cell");
+      return cells_in(&o->local_cells);
     } else if (key == "local_grid") {
-      o->local_grid = v.as<int>();
-      if (o->local_grid < 1 || o->local_grid > 6)
-        return InvalidArgument(at + "local_grid: expected 1 to 6 cells per side");
+      return grid_in(&o->local_grid);
     } else if (key == "regression_grid") {
-      o->regression_grid = v.as<int>();
-      if (o->regression_grid < 1 || o->regression_grid > 6)
-        return InvalidArgument(at + "regression_grid: expected 1 to 6 cells per side");
+      return grid_in(&o->regression_grid);
     } else if (key == "regression_folds") {
       o->regression_folds = v.as<int>();
       if (o->regression_folds < 1 || o->regression_folds > 20)

@@ -12,6 +12,7 @@
 
 #include "ncc_search.h"
 #include "percept/core/parallel.h"
+#include "percept/core/statistics.h"
 
 namespace percept::recognition2d::internal {
 
@@ -304,8 +305,7 @@ Status FitLocalMaps(const RowMatrixXf& phi, const RowMatrixXf& target, const std
     ridges[i] = point.ridge;
     return Status::Ok();
   }));
-  std::nth_element(ridges.begin(), ridges.begin() + static_cast<long>(ridges.size() / 2), ridges.end());
-  fit->ridge = ridges[ridges.size() / 2];
+  fit->ridge = Percentile(ridges, 0.5);
   return Status::Ok();
 }
 
