@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <random>
+#include <tuple>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
@@ -88,6 +89,81 @@ TEST(RegressionFeatures, HistogramOfAStepEdgeHoldsOnlyItsOrientation) {
   };
   EXPECT_GT(cell_energy(1, 1), cell_energy(0, 1));
   EXPECT_GT(cell_energy(1, 1), cell_energy(2, 1));
+}
+
+// The features by the definition, one pixel at a time: each pixel of the
+// patch (cells x cell pixels wide, centred on the point) votes its gradient magnitude, under a Gaussian window of half the
+// patch side, into the 2 x 2 nearest cells and the 2 nearest orientation
+// bins (bilinearly in each), then SIFT's normalisation (unit length, clipped
+// at 0.2, unit length). The module tabulates this; both must agree.
+std::vector<double> FeaturesByDefinition(const internal::OrientationCanvas& c, const RegressionStage& s, double u,
+                                         double v) {
+  std::vector<double> h(static_cast<size_t>(s.cells * s.cells * s.bins), 0.0);
+  const double half = 0.5 * s.cells * s.cell;
+  for (int y = 0; y < c.magnitude.rows; ++y)
+    for (int x = 0; x < c.magnitude.cols; ++x) {
+      if (x < std::floor(u - half) || x > std::ceil(u + half) || y < std::floor(v - half) || y > std::ceil(v + half))
+        continue;  // the patch: whole pixels from u - half to u + half
+      const double cx = (x - u + half) / s.cell - 0.5, cy = (y - v + half) / s.cell - 0.5;
+      double o = c.orientation.at<float>(y, x);
+      if (o >= s.bins) o -= s.bins;
+      const double w = c.magnitude.at<float>(y, x) *
+                       std::exp(-((x - u) * (x - u) + (y - v) * (y - v)) / (2 * half * half));
+      for (int gy = 0; gy < s.cells; ++gy)
+        for (int gx = 0; gx < s.cells; ++gx)
+          for (int b = 0; b < s.bins; ++b) {
+            const double wx = std::max(0.0, 1 - std::abs(cx - gx)), wy = std::max(0.0, 1 - std::abs(cy - gy));
+            double db = std::abs(o - b);
+            db = std::min(db, s.bins - db);  // orientation is circular
+            const double wo = std::max(0.0, 1 - db);
+            h[static_cast<size_t>((gy * s.cells + gx) * s.bins + b)] += w * wx * wy * wo;
+          }
+    }
+  for (int pass = 0; pass < 2; ++pass) {
+    double norm = 0;
+    for (double e : h) norm += e * e;
+    norm = std::sqrt(norm);
+    if (norm < 1e-9) break;
+    for (double& e : h) e = pass == 0 ? std::min(e / norm, 0.2) : e / norm;
+  }
+  return h;
+}
+
+// Random texture, points inside the canvas, on its border and beyond it, in
+// three stage geometries.
+TEST(RegressionFeatures, TabulatedVotesEqualVotesByTheDefinition) {
+  std::mt19937 rng(7);
+  cv::Mat noise(90, 90, CV_8U);
+  cv::randu(noise, 0, 256);
+  cv::Mat grey;
+  cv::GaussianBlur(noise, grey, cv::Size(0, 0), 1.5);
+  std::uniform_real_distribution<double> pos(-12.0, 102.0);
+  for (const auto& [cells, cell, bins] : {std::tuple{4, 8, 8}, std::tuple{3, 6, 9}, std::tuple{4, 5, 4}}) {
+    RegressionStage stage;
+    stage.cells = cells;
+    stage.cell = cell;
+    stage.bins = bins;
+    const internal::OrientationCanvas c = internal::MakeOrientationCanvas(grey, Similarity{}, 90, 1.0, bins);
+    Shape pts(40, 2);
+    for (int i = 0; i < pts.rows(); ++i) pts.row(i) << pos(rng), pos(rng);
+    pts.row(0) << 0.0, 0.0;
+    pts.row(1) << 89.0, 44.5;
+    const int dim = internal::PointFeatureSize(stage);
+    std::vector<float> f(static_cast<size_t>(dim * pts.rows()));
+    internal::RegressionFeatures(c, stage, pts, f.data());
+    for (int i = 0; i < pts.rows(); ++i) {
+      const std::vector<double> want = FeaturesByDefinition(c, stage, pts(i, 0), pts(i, 1));
+      double err = 0, norm = 0;
+      for (int k = 0; k < dim; ++k) {
+        err = std::max(err, std::abs(want[static_cast<size_t>(k)] - f[static_cast<size_t>(i * dim + k)]));
+        norm += want[static_cast<size_t>(k)] * want[static_cast<size_t>(k)];
+      }
+      EXPECT_LT(err, 2e-5) << "cells " << cells << " point " << pts.row(i);
+      if (std::abs(pts(i, 0) - 45) < 40 && std::abs(pts(i, 1) - 45) < 40) {
+        EXPECT_NEAR(norm, 1.0, 1e-9);
+      }
+    }
+  }
 }
 
 // Synthetic faces: 10 dark dots at a shape's points (shape noise, then a

@@ -32,6 +32,11 @@ namespace {
 
 // One point's histogram: trilinear votes (two spatial axes and orientation)
 // of the gradient magnitudes under a Gaussian window of half the patch side.
+// The window and the spatial interpolation are separable, so each column's
+// and each row's cell, fractions and window factor are tabulated once; the
+// votes go into a histogram with a border cell on each side and a repeated
+// first orientation bin, so that no vote needs a bounds test, and the
+// border is dropped at the end.
 void PointFeatures(const OrientationCanvas& c, const RegressionStage& s, double u, double v, float* out) {
   const int dim = PointFeatureSize(s);
   std::fill(out, out + dim, 0.0f);
@@ -43,46 +48,71 @@ void PointFeatures(const OrientationCanvas& c, const RegressionStage& s, double 
   if (x1 < x0 || y1 < y0) return;
   const double inv2s2 = 1.0 / (2.0 * half * half);
   const double inv_cell = 1.0 / s.cell;
-  // The Gaussian window is separable: one factor per column, one per row.
-  thread_local std::vector<double> wx;
-  wx.resize(static_cast<size_t>(x1 - x0 + 1));
-  for (int x = x0; x <= x1; ++x) wx[static_cast<size_t>(x - x0)] = std::exp(-(x - u) * (x - u) * inv2s2);
+  // Per column (and per row): the padded cell index of the lower
+  // neighbour (0 = the border before cell 0), its interpolation fraction
+  // and the window factor; outside the cells' span, no vote (index -1).
+  struct Axis {
+    int cell;
+    float frac, window;
+  };
+  auto tabulate = [&](int lo, int hi, double centre, std::vector<Axis>* axis) {
+    axis->resize(static_cast<size_t>(hi - lo + 1));
+    for (int k = lo; k <= hi; ++k) {
+      const double d = k - centre;
+      const double ck = (d + half) * inv_cell - 0.5;  // cell centres at 0 .. cells-1
+      Axis& a = (*axis)[static_cast<size_t>(k - lo)];
+      if (ck <= -1.0 || ck >= s.cells) {
+        a = {-1, 0.0f, 0.0f};
+        continue;
+      }
+      const int i = static_cast<int>(std::floor(ck));
+      a = {i + 1, static_cast<float>(ck - i), static_cast<float>(std::exp(-d * d * inv2s2))};
+    }
+  };
+  thread_local std::vector<Axis> ax, ay;
+  tabulate(x0, x1, u, &ax);
+  tabulate(y0, y1, v, &ay);
+  const int side = s.cells + 2, bins = s.bins, stride = bins + 1;
+  thread_local std::vector<float> hist;
+  hist.assign(static_cast<size_t>(side * side * stride), 0.0f);
+  const float fbins = static_cast<float>(bins);
   for (int y = y0; y <= y1; ++y) {
+    const Axis& ry = ay[static_cast<size_t>(y - y0)];
+    if (ry.cell < 0) continue;
     const float* mag = c.magnitude.ptr<float>(y);
     const float* ori = c.orientation.ptr<float>(y);
-    const double dy = y - v;
-    const double cy = (dy + half) * inv_cell - 0.5;  // cell centres at 0 .. cells-1
-    if (cy <= -1.0 || cy >= s.cells) continue;
-    const int iy = static_cast<int>(std::floor(cy));
-    const double fy = cy - iy;
-    const double wy = std::exp(-dy * dy * inv2s2);
+    float* row0 = hist.data() + static_cast<size_t>(ry.cell * side * stride);
+    float* row1 = row0 + side * stride;
+    const float wy1 = ry.frac, wy0 = 1.0f - ry.frac;
     for (int x = x0; x <= x1; ++x) {
-      const double dx = x - u;
-      const double cx = (dx + half) * inv_cell - 0.5;
-      if (cx <= -1.0 || cx >= s.cells) continue;
-      const int ix = static_cast<int>(std::floor(cx));
-      const double fx = cx - ix;
-      const double w = mag[x] * wy * wx[static_cast<size_t>(x - x0)];
-      double o = ori[x];
-      if (o >= s.bins) o -= s.bins;
+      const Axis& rx = ax[static_cast<size_t>(x - x0)];
+      if (rx.cell < 0) continue;
+      const float w = mag[x] * ry.window * rx.window;
+      float o = ori[x];
+      if (o >= fbins) o -= fbins;
       const int io = static_cast<int>(o);
-      const double fo = o - io;
-      const int io1 = io + 1 == s.bins ? 0 : io + 1;
-      for (int ky = 0; ky < 2; ++ky) {
-        const int cyi = iy + ky;
-        if (cyi < 0 || cyi >= s.cells) continue;
-        const double wy = ky ? fy : 1.0 - fy;
-        for (int kx = 0; kx < 2; ++kx) {
-          const int cxi = ix + kx;
-          if (cxi < 0 || cxi >= s.cells) continue;
-          const double wxy = w * wy * (kx ? fx : 1.0 - fx);
-          float* h = out + (cyi * s.cells + cxi) * s.bins;
-          h[io] += static_cast<float>(wxy * (1.0 - fo));
-          h[io1] += static_cast<float>(wxy * fo);
-        }
-      }
+      const float fo = o - static_cast<float>(io);
+      const float w1 = w * fo, w0 = w - w1;  // orientation bins io and io + 1
+      const float wx1 = rx.frac, wx0 = 1.0f - rx.frac;
+      float* h00 = row0 + rx.cell * stride + io;
+      float* h10 = row1 + rx.cell * stride + io;
+      h00[0] += w0 * wy0 * wx0;
+      h00[1] += w1 * wy0 * wx0;
+      h00[stride] += w0 * wy0 * wx1;
+      h00[stride + 1] += w1 * wy0 * wx1;
+      h10[0] += w0 * wy1 * wx0;
+      h10[1] += w1 * wy1 * wx0;
+      h10[stride] += w0 * wy1 * wx1;
+      h10[stride + 1] += w1 * wy1 * wx1;
     }
   }
+  for (int cy = 0; cy < s.cells; ++cy)
+    for (int cx = 0; cx < s.cells; ++cx) {
+      const float* h = hist.data() + static_cast<size_t>(((cy + 1) * side + cx + 1) * stride);
+      float* o = out + (cy * s.cells + cx) * bins;
+      for (int b = 0; b < bins; ++b) o[b] = h[b];
+      o[0] += h[bins];  // the vote past the last bin wraps to the first
+    }
   // SIFT's normalisation: unit length, clipped at 0.2, unit length again.
   for (int pass = 0; pass < 2; ++pass) {
     double norm = 0;
