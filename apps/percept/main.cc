@@ -560,7 +560,7 @@ int main(int argc, char** argv) {
                        "YAML of training options (method: sdm|ccsm|psm|asm, tree: mst|star|chain, patch, "
                        "final_iterations, salient_points, lambdas, validation_faces, face_cascade, "
                        "regression_stages, regression_cells, regression_grid, regression_folds, perturbations, "
-                       "ridges, mirror, local_cells, local_grid)");
+                       "ridges, mirror, local_cells, local_grid, shape_pull)");
   AddThreadsOption(train_lm, &train_lm_args.threads);
 
   percept::app::TrainPartsArgs train_parts_args;

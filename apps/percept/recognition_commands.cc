@@ -172,7 +172,8 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
   const std::vector<std::string> keys = {"method", "tree", "patch", "final_iterations", "salient_points",
                                          "lambdas", "validation_faces", "face_cascade", "regression_stages",
                                          "regression_cells", "regression_grid", "regression_folds", "perturbations",
-                                         "ridges", "mirror", "local_cells", "local_grid"};
+                                         "ridges", "mirror", "local_cells", "local_grid",
+                                         "shape_pull"};
   return ReadOptionsFile(path, keys, [&](const std::string& key, const YAML::Node& v, const std::string& at) {
     // Cell sides of the regression and local stages, and their grids.
     auto cells_in = [&](std::vector<int>* out) {
@@ -233,6 +234,8 @@ Status ReadTrainOptions(const std::string& path, recognition2d::LandmarkTrainOpt
         return InvalidArgument(at + "regression_folds: expected 1 to 20");
     } else if (key == "mirror") {
       o->mirror = v.as<bool>();
+    } else if (key == "shape_pull") {
+      o->shape_pull = v.as<bool>();
     } else if (key == "ridges") {
       o->ridges = v.as<std::vector<double>>();
       if (o->ridges.empty()) return InvalidArgument(at + "ridges: expected at least one value");

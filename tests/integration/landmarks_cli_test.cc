@@ -79,6 +79,8 @@ TEST(LandmarksCli, TrainsThenWritesOnePtsFilePerImage) {
   EXPECT_NE(r.out.find("trained on 80 faces (2 skipped)"), std::string::npos) << r.out;
   // The default sdm model: 3 global regression stages, then 2 local ones.
   EXPECT_NE(r.out.find("5 regression stage(s) (2 local)"), std::string::npos) << r.out;
+  // Each local stage learns its pull to the shape model (shape_pull, on by default).
+  EXPECT_NE(r.err.find("regression stage 4: pull to the shape model"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("zz_outside.jpg: landmark 0 lies outside the image"), std::string::npos) << r.err;
 
   const std::string test = dir + "/test";
@@ -129,6 +131,13 @@ TEST(LandmarksCli, ConfigErrorsNameFileLineAndColumn) {
   r = RunPercept({"train-landmarks", "--images", dir, "--out", dir + "/m.json", "--config", config});
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_NE(r.err.find(config + ":2:1: local_cells: expected 2 to 32 pixels per cell"), std::string::npos) << r.err;
+  {
+    std::ofstream f(config, std::ios::trunc);
+    f << "shape_pull: maybe\n";
+  }
+  r = RunPercept({"train-landmarks", "--images", dir, "--out", dir + "/m.json", "--config", config});
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find(config + ":1:1: shape_pull:"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir + "/m.json"));
   // A missing model for `landmarks`.
   r = RunPercept({"landmarks", "--model", dir + "/none.json", "--images", dir, "--out", dir + "/o"});

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <numeric>
 #include <string>
 #include <vector>
 
@@ -46,6 +47,7 @@ struct Errors {
     std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
     return v[v.size() / 2];
   }
+  double Mean() const { return std::accumulate(me.begin(), me.end(), 0.0) / static_cast<double>(me.size()); }
   double Failures(double t) const {
     return static_cast<double>(std::count_if(me.begin(), me.end(), [&](double e) { return e > t; })) /
            static_cast<double>(me.size());
@@ -75,8 +77,10 @@ Errors Evaluate(const LandmarkModel& model, const std::vector<TrainingFace>& tes
 // 0.0445 with 7.7% of faces above 0.1; 2026-12-24, with Haar run on an
 // area-averaged copy (68 faces not found instead of 83): SDM 0.0438 and
 // 6.2%, c-CSM 0.0919, PSM 0.1091, ASM-like 0.1155; with regression folds
-// 0.0434 and 3.6%, then with 2 local stages 0.0409 and 3.3%. The margins
-// below leave ~5-10% for thread scheduling and library versions.
+// 0.0434 and 3.6%, then with 2 local stages 0.0409 and 3.3%, then with their
+// pull to the shape model 0.0398 and 3.3%. The margins below leave ~5-10%
+// for thread scheduling and library versions, but for the goal
+// (median 0.04), asserted as it stands.
 TEST(Landmarks, RegressionBeatsCascadeWhichBeatsMrfOnlyAndAsmOnAfwCrops) {
   const std::string train_dir = kData + "/faces-helen-train-crops";
   const std::string test_dir = kData + "/faces-afw-crops";
@@ -100,16 +104,18 @@ TEST(Landmarks, RegressionBeatsCascadeWhichBeatsMrfOnlyAndAsmOnAfwCrops) {
     const double train_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     const Errors e = Evaluate(*model, test);
     ASSERT_EQ(e.me.size(), 337u);
-    std::printf("%s: median m_e %.4f, m_e > 0.1: %.1f%%, no face found %d, %.1f ms/face, trained in %.1f s\n",
-                LandmarkMethodName(method), e.Median(), 100 * e.Failures(0.1), e.no_face, e.ms_per_face,
+    std::printf("%s: median m_e %.4f, mean %.4f, m_e > 0.1: %.1f%%, no face found %d, %.1f ms/face, trained in "
+                "%.1f s\n",
+                LandmarkMethodName(method), e.Median(), e.Mean(), 100 * e.Failures(0.1), e.no_face, e.ms_per_face,
                 train_s);
     std::fflush(stdout);
     results[method] = e;
   }
   const Errors& sdm = results[LandmarkMethod::kRegression];
-  // Measured 0.0409 with 3.3% failures; 0.0434 and 3.6% with a fourth global
-  // stage instead of the 2 local ones. The goal is 0.04: not reached yet.
-  EXPECT_LT(sdm.Median(), 0.043);
+  // Measured 0.0398, mean 0.0502, 3.3% failures; without the local stages'
+  // pull to the shape model 0.0409, mean 0.0534.
+  EXPECT_LE(sdm.Median(), 0.040);  // the goal
+  EXPECT_LT(sdm.Mean(), 0.053);
   EXPECT_LT(sdm.Failures(0.1), 0.05);
   EXPECT_LT(sdm.Median(), results[LandmarkMethod::kCascade].Median());
   const Errors& ccsm = results[LandmarkMethod::kCascade];

@@ -339,5 +339,90 @@ TEST(RegressionStage, FoldsKeepTheStageAndMoveStartsAsUnseenFaces) {
   }
 }
 
+// Shapes of 10 points on an ellipse with two modes of their own (the axes'
+// ratio, and the lower points drawn in), under a random similarity, plus
+// `off` px of noise per point off those modes.
+Shape ModalShape(std::mt19937* rng, double off) {
+  std::normal_distribution<double> n(0, 1);
+  const double a = 60 + 8 * n(*rng), b = 50 - 8 * n(*rng), dent = 6 * n(*rng);
+  const double sc = 1.0 + 0.1 * n(*rng), rot = 0.1 * n(*rng);
+  Shape s(10, 2);
+  for (int i = 0; i < 10; ++i) {
+    const double t = 0.6 * i + 0.3;
+    s.row(i) << a * std::cos(t), b * std::sin(t) - (std::sin(t) > 0 ? dent * std::sin(t) : 0.0);
+  }
+  Shape out(10, 2);
+  for (int i = 0; i < 10; ++i) {
+    out(i, 0) = sc * (std::cos(rot) * s(i, 0) - std::sin(rot) * s(i, 1)) + 128 + off * n(*rng);
+    out(i, 1) = sc * (std::sin(rot) * s(i, 0) + std::cos(rot) * s(i, 1)) + 128 + off * n(*rng);
+  }
+  return out;
+}
+
+// The pull to the shape model: starts off their truths point by point
+// (2 px) come back towards them when the model holds the truths (a pull near
+// all the way, learned on some faces and closer on others too), and are not
+// pulled when the truths themselves lie off the model and the starts are
+// already close to them.
+TEST(ShapePull, LearnedSharePullsIndependentErrorsBackAndLeavesTrueDetail) {
+  std::mt19937 rng(3);
+  std::vector<Shape> model_shapes;
+  for (int i = 0; i < 200; ++i) model_shapes.push_back(ModalShape(&rng, 0.0));
+  ShapeModelOptions so;
+  so.variance_kept = 0.999;
+  StatusOr<ShapeModel> shape = BuildShapeModel(model_shapes, so);
+  ASSERT_TRUE(shape.ok());
+  ASSERT_GE(shape->basis.cols(), 2);
+  LandmarkModel model;
+  model.shape = *shape;
+  std::normal_distribution<double> n(0, 1);
+  auto samples_of = [&](double truth_off, double start_off, std::vector<Shape>* truths) {
+    truths->clear();
+    for (int i = 0; i < 300; ++i) truths->push_back(ModalShape(&rng, truth_off));
+    std::vector<RegressionSample> out;
+    for (int i = 0; i < 300; ++i) {
+      Shape s = (*truths)[static_cast<size_t>(i)];
+      for (Eigen::Index k = 0; k < s.rows(); ++k) s.row(k) += Eigen::RowVector2d(n(rng), n(rng)) * start_off;
+      out.push_back({nullptr, &(*truths)[static_cast<size_t>(i)], i, s});
+    }
+    return out;
+  };
+  auto mean_error = [](const std::vector<RegressionSample>& v) {
+    double e = 0;
+    for (const RegressionSample& s : v) e += (s.current - *s.truth).rowwise().norm().mean();
+    return e / static_cast<double>(v.size());
+  };
+  RegressionStage stage;
+  stage.local = true;
+  std::vector<Shape> truths, other_truths;
+  std::vector<RegressionSample> train = samples_of(0.0, 2.0, &truths);
+  const double train_before = mean_error(train);
+  // Its errors are in the truths' canonical frame, whose scale differs.
+  const auto [before, after] = internal::LearnShapePull(model, &stage, &train, 2);
+  ASSERT_EQ(stage.pull.size(), 10);
+  std::printf("truths on the model: mean point error %.2f -> %.2f px, pull %.2f to %.2f\n", before, after,
+              stage.pull.minCoeff(), stage.pull.maxCoeff());
+  EXPECT_GT(stage.pull.minCoeff(), 0.8f);
+  EXPECT_LE(stage.pull.maxCoeff(), 1.0f);
+  EXPECT_LT(after, 0.8 * before);
+  EXPECT_LT(mean_error(train), 0.8 * train_before);  // the samples were pulled
+  // Other faces: pulled by the learned shares, closer too.
+  std::vector<RegressionSample> test = samples_of(0.0, 2.0, &other_truths);
+  const double test_before = mean_error(test);
+  for (RegressionSample& s : test) s.current = internal::PullToShapeModel(model, stage, s.current);
+  EXPECT_LT(mean_error(test), 0.8 * test_before);
+  // Truths 2 px off the model, starts 0.1 px off the truths: no pull to speak of.
+  RegressionStage detail;
+  detail.local = true;
+  std::vector<RegressionSample> close = samples_of(2.0, 0.1, &truths);
+  const auto [close_before, close_after] = internal::LearnShapePull(model, &detail, &close, 2);
+  std::printf("truths off the model: mean point error %.3f -> %.3f px, pull %.3f to %.3f\n", close_before,
+              close_after, detail.pull.minCoeff(), detail.pull.maxCoeff());
+  EXPECT_LT(detail.pull.maxCoeff(), 0.1f);
+  EXPECT_LE(close_after, close_before + 1e-9);
+  // No pull: the shape itself.
+  EXPECT_EQ(internal::PullToShapeModel(model, RegressionStage{}, test[0].current), test[0].current);
+}
+
 }  // namespace
 }  // namespace percept::recognition2d

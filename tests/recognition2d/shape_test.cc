@@ -197,6 +197,7 @@ TEST(LandmarkModelFile, RoundTripsRegressionStagesScoringAndStarts) {
   RegressionStage local = st;  // a local stage: one point's histograms per map
   local.local = true;
   local.weights = Eigen::MatrixXf::Random(2 * 2 * 4, 10);
+  local.pull = Eigen::VectorXf::Random(5).cwiseAbs();
   m.regression = {st, st, local};
   m.scoring.points = {0, 1, 2, 3, 4};
   m.scoring.patch = 3;
@@ -216,6 +217,8 @@ TEST(LandmarkModelFile, RoundTripsRegressionStagesScoringAndStarts) {
   EXPECT_EQ(r->regression[1].weights, st.weights);  // float32 kept bit for bit
   EXPECT_TRUE(r->regression[2].local);
   EXPECT_EQ(r->regression[2].weights, local.weights);
+  EXPECT_EQ(r->regression[2].pull, local.pull);
+  EXPECT_EQ(r->regression[1].pull.size(), 0);
   EXPECT_EQ(r->regression[2].feature_mean, st.feature_mean);
   EXPECT_EQ(r->regression[1].feature_mean, st.feature_mean);
   EXPECT_EQ(r->regression[1].bias, st.bias);
@@ -239,6 +242,19 @@ TEST(LandmarkModelFile, RoundTripsRegressionStagesScoringAndStarts) {
   EXPECT_NE(r.status().message().find("regression[2].features: expected 16 (cells^2 x bins, a local stage)"),
             std::string::npos)
       << r.status().message();
+  // A pull on a global stage, of the wrong length or outside [0, 1] is refused.
+  for (int k = 0; k < 3; ++k) {
+    broken = m;
+    if (k == 0) broken.regression[0].pull = local.pull;
+    if (k == 1) broken.regression[2].pull = Eigen::VectorXf::Constant(4, 0.5f);
+    if (k == 2) broken.regression[2].pull(3) = 1.5f;
+    ASSERT_TRUE(WriteLandmarkModel(broken, path).ok());
+    r = ReadLandmarkModel(path);
+    ASSERT_FALSE(r.ok()) << k;
+    EXPECT_NE(r.status().message().find(k == 0 ? "regression[0].pull" : "regression[2].pull: expected 5 shares"),
+              std::string::npos)
+        << r.status().message();
+  }
 }
 
 TEST(NormalisedMeanError, IsTheMeanErrorOverTheOuterEyeCornerDistance) {

@@ -570,6 +570,14 @@ Status TrainRegression(LandmarkModel* model, const std::vector<LoadedFace>& trai
       stage.cell = cells.empty() ? 10 : cells[std::min(static_cast<size_t>(k), cells.size() - 1)];
     }
     PERCEPT_RETURN_IF_ERROR(internal::TrainRegressionStage(*model, &stage, &samples, training, threads));
+    if (stage.local && options.shape_pull) {
+      const auto [before, after] = internal::LearnShapePull(*model, &stage, &samples, threads);
+      std::vector<double> pull(stage.pull.data(), stage.pull.data() + stage.pull.size());
+      spdlog::info("train-landmarks: regression stage {}: pull to the shape model {:.2f} of the way (median over "
+                   "points, {:.2f} to {:.2f}): mean training error {:.2f} -> {:.2f} canonical px",
+                   k, Percentile(pull, 0.5), *std::min_element(pull.begin(), pull.end()),
+                   *std::max_element(pull.begin(), pull.end()), before, after);
+    }
     model->regression.push_back(std::move(stage));
     std::vector<double> me;
     for (const internal::RegressionSample& s : samples) me.push_back(NormalisedMeanError(s.current, *s.truth));

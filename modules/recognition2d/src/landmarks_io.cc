@@ -1,7 +1,10 @@
 // The landmark model file: JSON ("format": "percept-landmark-model",
-// "version": 3), written atomically. Version 2 added the regression stages,
-// whose matrices are base64 float32 (json_file.h), version 3 the local ones;
-// older files still load.
+// "version": 4), written atomically. Version 2 added the regression stages,
+// whose matrices are base64 float32 (json_file.h), version 3 the local ones,
+// version 4 a local stage's pull to the shape model ("pull", one share per
+// point); older files still load.
+#include <algorithm>
+
 #include <nlohmann/json.hpp>
 
 #include "percept/core/atomic_file.h"
@@ -101,7 +104,7 @@ Status LevelFrom(const json& jl, int n, const std::string& at, LandmarkLevel* ou
 Status WriteLandmarkModel(const LandmarkModel& m, const std::string& path) {
   json j;
   j["format"] = "percept-landmark-model";
-  j["version"] = 3;
+  j["version"] = 4;
   j["method"] = LandmarkMethodName(m.method);
   j["points"] = m.shape.size();
   j["canvas"] = m.canvas;
@@ -125,15 +128,17 @@ Status WriteLandmarkModel(const LandmarkModel& m, const std::string& path) {
   json regression = json::array();
   for (const RegressionStage& r : m.regression) {
     const Eigen::MatrixXf& w = r.weights;  // column-major: one column per output
-    regression.push_back({{"cells", r.cells},
-                          {"cell", r.cell},
-                          {"bins", r.bins},
-                          {"ridge", r.ridge},
-                          {"local", r.local},
-                          {"features", w.rows()},
-                          {"weights", internal::EncodeFloats(w.data(), w.size())},
-                          {"feature_mean", internal::EncodeFloats(r.feature_mean.data(), r.feature_mean.size())},
-                          {"bias", internal::EncodeFloats(r.bias.data(), r.bias.size())}});
+    json stage = {{"cells", r.cells},
+                  {"cell", r.cell},
+                  {"bins", r.bins},
+                  {"ridge", r.ridge},
+                  {"local", r.local},
+                  {"features", w.rows()},
+                  {"weights", internal::EncodeFloats(w.data(), w.size())},
+                  {"feature_mean", internal::EncodeFloats(r.feature_mean.data(), r.feature_mean.size())},
+                  {"bias", internal::EncodeFloats(r.bias.data(), r.bias.size())}};
+    if (r.pull.size() > 0) stage["pull"] = std::vector<float>(r.pull.data(), r.pull.data() + r.pull.size());
+    regression.push_back(std::move(stage));
   }
   j["regression"] = regression;
   if (!m.scoring.templates.empty()) j["scoring"] = LevelJson(m.scoring);
@@ -150,8 +155,8 @@ StatusOr<LandmarkModel> ReadLandmarkModel(const std::string& path) {
   if (!j.is_object() || j.value("format", "") != "percept-landmark-model")
     return ParseError(path + ": not a percept landmark model (expected \"format\": \"percept-landmark-model\")");
   const int version = j.value("version", 0);
-  if (version < 1 || version > 3)
-    return ParseError(path + ": unsupported landmark-model version " + std::to_string(version) + ", expected 1 to 3");
+  if (version < 1 || version > 4)
+    return ParseError(path + ": unsupported landmark-model version " + std::to_string(version) + ", expected 1 to 4");
   LandmarkModel m;
   std::string where = "method";
   try {
@@ -217,6 +222,14 @@ StatusOr<LandmarkModel> ReadLandmarkModel(const std::string& path) {
           !decode("feature_mean", all, r.feature_mean.data()) || !decode("bias", 2 * n, r.bias.data()))
         return ParseError(path + ": " + where +
                           ": weights, feature_mean or bias is not base64 of the expected number of floats");
+      if (jr.contains("pull")) {
+        const std::vector<float> pull = jr.at("pull").get<std::vector<float>>();
+        if (static_cast<int>(pull.size()) != n || !r.local ||
+            std::any_of(pull.begin(), pull.end(), [](float v) { return !(v >= 0.0f && v <= 1.0f); }))
+          return ParseError(path + ": " + where + ".pull: expected " + std::to_string(n) +
+                            " shares in [0, 1], on a local stage");
+        r.pull = Eigen::Map<const Eigen::VectorXf>(pull.data(), n);
+      }
       m.regression.push_back(std::move(r));
     }
     if (j.contains("scoring")) {

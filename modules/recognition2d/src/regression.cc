@@ -185,7 +185,52 @@ Shape ApplyRegressionStage(const LandmarkModel& model, const RegressionStage& st
   Eigen::RowVectorXf delta = stage.bias;
   for (int k = 0; k < npts; ++k)
     delta.segment<2>(2 * k) += phi.segment(static_cast<Eigen::Index>(k) * dim, dim) * stage.weights.middleCols<2>(2 * k);
-  return Moved(d, delta);
+  return PullToShapeModel(model, stage, Moved(d, delta));
+}
+
+Shape PullToShapeModel(const LandmarkModel& model, const RegressionStage& stage, const Shape& shape) {
+  if (stage.pull.size() == 0) return shape;
+  const Shape fit = FitShape(model.shape, shape).shape;
+  Shape out = shape;
+  for (Eigen::Index i = 0; i < out.rows(); ++i) out.row(i) += stage.pull(i) * (fit.row(i) - shape.row(i));
+  return out;
+}
+
+std::pair<double, double> LearnShapePull(const LandmarkModel& model, RegressionStage* stage,
+                                         std::vector<RegressionSample>* samples, int threads) {
+  const Eigen::Index n = model.shape.size();
+  // Per sample, in its truth's canonical frame: the offset to the fit (d)
+  // and the error (e = truth - current) of every point.
+  std::vector<Shape> d(samples->size()), e(samples->size());
+  (void)ParallelFor(samples->size(), threads, [&](size_t k, int) {
+    const RegressionSample& s = (*samples)[k];
+    const Similarity to_canonical = AlignSimilarity(model.shape.mean, *s.truth).Inverse();
+    const Shape x = to_canonical.Apply(s.current);
+    d[k] = to_canonical.Apply(FitShape(model.shape, s.current).shape) - x;
+    e[k] = to_canonical.Apply(*s.truth) - x;
+    return Status::Ok();
+  });
+  // Least squares per point: the share b minimising sum |e - b d|^2.
+  Eigen::VectorXd num = Eigen::VectorXd::Zero(n), den = Eigen::VectorXd::Zero(n);
+  for (size_t k = 0; k < samples->size(); ++k)
+    for (Eigen::Index i = 0; i < n; ++i) {
+      num(i) += d[k].row(i).dot(e[k].row(i));
+      den(i) += d[k].row(i).squaredNorm();
+    }
+  stage->pull.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i)
+    stage->pull(i) = static_cast<float>(den(i) > 0 ? std::clamp(num(i) / den(i), 0.0, 1.0) : 0.0);
+  double before = 0, after = 0;
+  for (size_t k = 0; k < samples->size(); ++k) {
+    for (Eigen::Index i = 0; i < n; ++i) {
+      before += e[k].row(i).norm();
+      after += (e[k].row(i) - stage->pull(i) * d[k].row(i)).norm();
+    }
+    RegressionSample& s = (*samples)[k];
+    s.current = PullToShapeModel(model, *stage, s.current);
+  }
+  const double count = std::max<double>(1.0, static_cast<double>(samples->size() * static_cast<size_t>(n)));
+  return {before / count, after / count};
 }
 
 namespace {

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <limits>
+#include <utility>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -33,6 +34,10 @@ void RegressionFeatures(const OrientationCanvas& canvas, const RegressionStage& 
 Shape ApplyRegressionStage(const LandmarkModel& model, const RegressionStage& stage,
                            const cv::Mat& grey, const Shape& shape);
 
+// `shape` with each point moved stage.pull[i] of the way to the shape
+// model's fit of it; `shape` itself when the stage has no pull.
+Shape PullToShapeModel(const LandmarkModel& model, const RegressionStage& stage, const Shape& shape);
+
 struct RegressionSample {
   const cv::Mat* grey = nullptr;
   const Shape* truth = nullptr;
@@ -55,5 +60,13 @@ struct RegressionTraining {
 Status TrainRegressionStage(const LandmarkModel& model, RegressionStage* stage,
                             std::vector<RegressionSample>* samples, const RegressionTraining& training,
                             int threads);
+
+// Learns `stage`'s pull from the samples' current shapes (as the stage moved
+// them) and their truths: per point, the least-squares share of the way to
+// the shape model's fit, in [0, 1], measured in each truth's canonical
+// frame; then pulls every sample's current shape by it. Returns the mean
+// point error (canonical pixels) before and after the pull.
+std::pair<double, double> LearnShapePull(const LandmarkModel& model, RegressionStage* stage,
+                                         std::vector<RegressionSample>* samples, int threads);
 
 }  // namespace percept::recognition2d::internal

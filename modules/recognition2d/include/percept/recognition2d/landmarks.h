@@ -78,6 +78,12 @@ struct RegressionStage {
   Eigen::MatrixXf weights;
   Eigen::RowVectorXf feature_mean;  // n x cells^2 x bins
   Eigen::RowVectorXf bias;          // 2n
+  // Per point, the share of the way from the stage's result to that
+  // result's fit by the shape model (FitShape) the point then moves: local
+  // stages move each point alone, and the shape model pulls them back
+  // together. Learned on the training starts as moved out of fold; empty
+  // for none (always, for a global stage).
+  Eigen::VectorXf pull;
 };
 
 struct LandmarkModel {
@@ -128,6 +134,9 @@ struct LandmarkTrainOptions {
   // entry: its cell side in canonical pixels, local_grid^2 cells per point.
   std::vector<int> local_cells = {8, 6};
   int local_grid = 4;
+  // After each local stage, every point pulled part of the way to the shape
+  // model's fit, the share learned per point (RegressionStage::pull).
+  bool shape_pull = true;
   // Training starts per face for the regression: the detector's box, and
   // (perturbations - 1) more drawn from the other faces' start errors.
   int perturbations = 5;
