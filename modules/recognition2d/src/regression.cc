@@ -188,25 +188,35 @@ Shape ApplyRegressionStage(const LandmarkModel& model, const RegressionStage& st
   return PullToShapeModel(model, stage, Moved(d, delta));
 }
 
-Shape PullToShapeModel(const LandmarkModel& model, const RegressionStage& stage, const Shape& shape) {
-  if (stage.pull.size() == 0) return shape;
-  const Shape fit = FitShape(model.shape, shape).shape;
+namespace {
+
+// `shape` with each point moved stage.pull[i] of the way to `fit`.
+Shape PulledTowards(const RegressionStage& stage, const Shape& shape, const Shape& fit) {
   Shape out = shape;
   for (Eigen::Index i = 0; i < out.rows(); ++i) out.row(i) += stage.pull(i) * (fit.row(i) - shape.row(i));
   return out;
 }
 
+}  // namespace
+
+Shape PullToShapeModel(const LandmarkModel& model, const RegressionStage& stage, const Shape& shape) {
+  if (stage.pull.size() == 0) return shape;
+  return PulledTowards(stage, shape, FitShape(model.shape, shape).shape);
+}
+
 std::pair<double, double> LearnShapePull(const LandmarkModel& model, RegressionStage* stage,
                                          std::vector<RegressionSample>* samples, int threads) {
   const Eigen::Index n = model.shape.size();
-  // Per sample, in its truth's canonical frame: the offset to the fit (d)
-  // and the error (e = truth - current) of every point.
-  std::vector<Shape> d(samples->size()), e(samples->size());
+  // Per sample its shape model fit (image frame), and in its truth's
+  // canonical frame the offset to the fit (d) and the error (e = truth -
+  // current) of every point.
+  std::vector<Shape> fit(samples->size()), d(samples->size()), e(samples->size());
   (void)ParallelFor(samples->size(), threads, [&](size_t k, int) {
     const RegressionSample& s = (*samples)[k];
     const Similarity to_canonical = AlignSimilarity(model.shape.mean, *s.truth).Inverse();
     const Shape x = to_canonical.Apply(s.current);
-    d[k] = to_canonical.Apply(FitShape(model.shape, s.current).shape) - x;
+    fit[k] = FitShape(model.shape, s.current).shape;
+    d[k] = to_canonical.Apply(fit[k]) - x;
     e[k] = to_canonical.Apply(*s.truth) - x;
     return Status::Ok();
   });
@@ -227,7 +237,7 @@ std::pair<double, double> LearnShapePull(const LandmarkModel& model, RegressionS
       after += (e[k].row(i) - stage->pull(i) * d[k].row(i)).norm();
     }
     RegressionSample& s = (*samples)[k];
-    s.current = PullToShapeModel(model, *stage, s.current);
+    s.current = PulledTowards(*stage, s.current, fit[k]);
   }
   const double count = std::max<double>(1.0, static_cast<double>(samples->size() * static_cast<size_t>(n)));
   return {before / count, after / count};
