@@ -297,6 +297,13 @@ TEST(RegressionStage, LocalStageMovesEachPointByItsOwnHistograms) {
   EXPECT_LT(after[1], after[0]);
 }
 
+// The samples' mean point error (current against truth), pixels.
+double MeanPointError(const std::vector<RegressionSample>& v) {
+  double e = 0;
+  for (const RegressionSample& s : v) e += (s.current - *s.truth).rowwise().norm().mean();
+  return e / static_cast<double>(v.size());
+}
+
 // With folds, a stage is the same, but each training start moves by the stage
 // fitted without its face: further from the truth than the stage itself
 // moves it, as for a face it never saw.
@@ -313,12 +320,7 @@ TEST(RegressionStage, FoldsKeepTheStageAndMoveStartsAsUnseenFaces) {
       s.rowwise() += Eigen::RowVector2d(8 * u(rng), 8 * u(rng));
       samples.push_back({&faces[static_cast<size_t>(i)].grey, &faces[static_cast<size_t>(i)].truth, i, s});
     }
-  auto moved_error = [](const std::vector<RegressionSample>& v) {
-    double e = 0;
-    for (const RegressionSample& s : v) e += (s.current - *s.truth).rowwise().norm().mean();
-    return e / static_cast<double>(v.size());
-  };
-  const double start = moved_error(samples);
+  const double start = MeanPointError(samples);
   // 10 x 32 features, fewer than the 600 starts (the primal form), and
   // 10 x 72, more (the dual form).
   for (int cells : {2, 3}) {
@@ -331,7 +333,7 @@ TEST(RegressionStage, FoldsKeepTheStageAndMoveStartsAsUnseenFaces) {
     training.folds = 5;
     ASSERT_TRUE(internal::TrainRegressionStage(model, &folded, &b, training, 2).ok());
     EXPECT_LT((plain.weights - folded.weights).norm(), 1e-6 * plain.weights.norm());
-    const double in_sample = moved_error(a), out_of_fold = moved_error(b);
+    const double in_sample = MeanPointError(a), out_of_fold = MeanPointError(b);
     std::printf("%d x %d cells: mean point error: start %.2f px, moved by the stage %.2f px, out of fold %.2f px\n",
                 cells, cells, start, in_sample, out_of_fold);
     EXPECT_LT(out_of_fold, start);
@@ -387,16 +389,11 @@ TEST(ShapePull, LearnedSharePullsIndependentErrorsBackAndLeavesTrueDetail) {
     }
     return out;
   };
-  auto mean_error = [](const std::vector<RegressionSample>& v) {
-    double e = 0;
-    for (const RegressionSample& s : v) e += (s.current - *s.truth).rowwise().norm().mean();
-    return e / static_cast<double>(v.size());
-  };
   RegressionStage stage;
   stage.local = true;
   std::vector<Shape> truths, other_truths;
   std::vector<RegressionSample> train = samples_of(0.0, 2.0, &truths);
-  const double train_before = mean_error(train);
+  const double train_before = MeanPointError(train);
   // Its errors are in the truths' canonical frame, whose scale differs.
   const auto [before, after] = internal::LearnShapePull(model, &stage, &train, 2);
   ASSERT_EQ(stage.pull.size(), 10);
@@ -405,12 +402,12 @@ TEST(ShapePull, LearnedSharePullsIndependentErrorsBackAndLeavesTrueDetail) {
   EXPECT_GT(stage.pull.minCoeff(), 0.8f);
   EXPECT_LE(stage.pull.maxCoeff(), 1.0f);
   EXPECT_LT(after, 0.8 * before);
-  EXPECT_LT(mean_error(train), 0.8 * train_before);  // the samples were pulled
+  EXPECT_LT(MeanPointError(train), 0.8 * train_before);  // the samples were pulled
   // Other faces: pulled by the learned shares, closer too.
   std::vector<RegressionSample> test = samples_of(0.0, 2.0, &other_truths);
-  const double test_before = mean_error(test);
+  const double test_before = MeanPointError(test);
   for (RegressionSample& s : test) s.current = internal::PullToShapeModel(model, stage, s.current);
-  EXPECT_LT(mean_error(test), 0.8 * test_before);
+  EXPECT_LT(MeanPointError(test), 0.8 * test_before);
   // Truths 2 px off the model, starts 0.1 px off the truths: no pull to speak of.
   RegressionStage detail;
   detail.local = true;
